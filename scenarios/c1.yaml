@@ -1,0 +1,6 @@
+# Paper target set C1: one target at [1.5, 5] km (far, north-west); 30 UAVs at 20 m/s, no failures.
+extends: defaults.yaml
+name: c1
+description: "Target set C1, 30 UAVs at 20 m/s, no failures"
+targets:
+  set: C1

@@ -1,0 +1,6 @@
+# Paper target set C3: one target at [2, 2] km (near the BS); 30 UAVs at 20 m/s, no failures.
+extends: defaults.yaml
+name: c3
+description: "Target set C3, 30 UAVs at 20 m/s, no failures"
+targets:
+  set: C3

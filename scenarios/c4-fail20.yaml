@@ -1,0 +1,6 @@
+# Target set C4, 30 UAVs at 20 m/s, 20 % of UAVs fail in [1000, 3000] s.
+extends: c4.yaml
+name: c4-fail20
+description: "Target set C4, 30 UAVs at 20 m/s, 20 % of UAVs fail in [1000, 3000] s"
+failures:
+  fraction: 0.2

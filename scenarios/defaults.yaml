@@ -1,0 +1,226 @@
+# Scenario defaults: every parameter, with its unit and valid range.
+# The paper's setting: target set C1, 30 UAVs at 20 m/s, TC-Pipe, no failures.
+# Scenario files say `extends: defaults.yaml` and override only what differs.
+# Generated from uav_agent/config/schema.py by `python -m uav_agent.config`;
+# to change a default, edit the schema and regenerate (a test checks they agree).
+# Inline comments: [unit] range ('-' = dimensionless).
+
+# Scenario name, used for results folders; non-empty.
+name: defaults
+# Free text describing the scenario.
+description: ''
+
+# The map, the base station, the radio range and the geographic home of the local frame.
+world:
+  # Map extent east-west (paper: 6 km).
+  width_m: 6000.0  # [m] > 0
+  # Map extent south-north (paper: 6 km).
+  height_m: 6000.0  # [m] > 0
+  # Side of a square grid cell (pheromone, waypoints, coverage); must divide the map.
+  cell_m: 100.0  # [m] > 0
+  # Base station (east, north); airborne and static (paper: bottom centre).
+  bs_position_m: [3000.0, 200.0]  # [m] each >= 0
+  # Base station altitude above the local frame's zero.
+  bs_altitude_m: 300.0  # [m] >= 0
+  # Radio range R: unit disk, line of sight, no fading (paper: 1 km).
+  radio_range_m: 1000.0  # [m] > 0
+  # Latitude of the map's south-west corner (MAVLink boundary only). Default: the Black Rock
+  # Desert playa, Nevada, flat and open.
+  origin_lat_deg: 40.77  # [deg] in (-90, 90)
+  # Longitude of the map's south-west corner.
+  origin_lon_deg: -119.24  # [deg] in [-180, 180]
+  # Altitude above mean sea level of the local frame's zero.
+  origin_alt_m: 1190.0  # [m] >= -500
+
+# The UAVs: number, constant airspeed and altitude, launch area, turn performance.
+swarm:
+  # Number of UAVs, BS not included (paper: 30 or 50).
+  uavs: 30  # [-] >= 1
+  # Constant airspeed of every UAV (paper: 20 or 40 m/s).
+  speed_mps: 20.0  # [m/s] in (0, 100]
+  # Constant flight altitude above the local frame's zero.
+  altitude_m: 300.0  # [m] in (0, 10000]
+  # Centre (east, north) of the launch box, near the BS.
+  launch_center_m: [3000.0, 300.0]  # [m] each >= 0
+  # Half width (east, north) of the launch box; positions are uniform in it.
+  launch_half_extent_m: [200.0, 200.0]  # [m] each >= 0
+  # Bank limit of a coordinated turn; turn rate = g tan(bank) / v (45 is conservative).
+  max_bank_deg: 60.0  # [deg] in (0, 80]
+  # Radius of the circle a target UAV or a relay loiters on.
+  loiter_radius_m: 100.0  # [m] > 0
+
+# Where the targets are: a named set of the paper or explicit positions (not both).
+targets:
+  # Named target set C1-C6 of the paper, or null to use positions_m.
+  set: C1  # [-] one of C1, C2, C3, C4, C5, C6 or null
+  # Explicit target (east, north) positions; only when set is null.
+  positions_m: []  # [m] each >= 0
+
+# Node failures: a fixed fraction of UAVs each stop (no radio, no telemetry) once.
+failures:
+  # Fraction of UAVs that fail (paper: 0, 0.2 or 0.3).
+  fraction: 0.0  # [-] in [0, 1]
+  # Failure times are uniform in [window_start_s, window_end_s].
+  window_start_s: 1000.0  # [s] >= 0
+  # End of the failure-time window.
+  window_end_s: 3000.0  # [s] >= 0
+
+# Simulated duration, the metrics window, the physics step and the random seed.
+run:
+  # Simulated time: 1000 s to find the targets + 2000 s measured.
+  duration_s: 3000.0  # [s] > 0
+  # Start of the metrics window.
+  metrics_start_s: 1000.0  # [s] >= 0
+  # End of the metrics window; at most duration_s.
+  metrics_end_s: 3000.0  # [s] > 0
+  # Time step of the fixed-wing point-mass integration.
+  physics_dt_s: 0.05  # [s] in (0, 1]
+  # Seed of the run; every random stream derives from it.
+  seed: 1  # [-] >= 0
+  # Runs per point for a batch: seeds seed .. seed + repetitions - 1 (paper: 30).
+  repetitions: 30  # [-] >= 1
+
+# BS-CAP (repel pheromone + connectivity), ConCov and random-waypoint parameters.
+mobility:
+  # Mobility model; auto = the routing scheme's own (concov for concov-pipe, bs-cap otherwise).
+  # Read Scenario.mobility_model for the model in effect.
+  model: auto  # [-] one of auto, bs-cap, concov, random-waypoint
+  # Pheromone evaporation E per update (paper: 0.006).
+  evaporation: 0.006  # [-] in [0, 1]
+  # Pheromone diffusion D per update (paper: 0.006).
+  diffusion: 0.006  # [-] in [0, 1]
+  # Period of the evaporation/diffusion update.
+  pheromone_period_s: 1.0  # [s] > 0
+  # Value a cell of a UAV's map is set to when it enters it.
+  pheromone_deposit: 1.0  # [-] in (0, 1]
+  # patch: Hellos carry the patch_cells x patch_cells cells around the sender (paper);
+  # whole-map: the whole map (BS-CAP's published code).
+  merge: patch  # [-] one of patch, whole-map
+  # Side of the pheromone patch in a Hello; odd.
+  patch_cells: 5  # [cells] >= 1
+  # Connectivity weight: alpha(deg) = deg / beta for deg <= beta.
+  beta: 1.5  # [-] in (0, 3]
+  # A neighbour within this fraction of R of a candidate counts 1 towards its degree; the weight
+  # then falls linearly to 0 at R.
+  degree_full_weight_fraction: 0.6  # [-] in (0, 1)
+  # Candidate waypoints are this many cells away.
+  candidate_step_cells: 2  # [cells] >= 1
+  # Candidate directions relative to the current heading sector, clockwise.
+  candidate_turns_deg: [-90.0, -45.0, 0.0, 45.0, 90.0]  # [deg] each in [-180, 180]
+  # A new waypoint is chosen within this distance of the current one.
+  acceptance_radius_m: 50.0  # [m] > 0
+  # Within this distance of the map edge (and at start) the least-pheromone of all eight
+  # directions is taken.
+  edge_margin_m: 40.0  # [m] >= 0
+  # Whether UAVs insert avoidance waypoints around close neighbours.
+  avoidance_enabled: true  # [-] true or false
+  # Avoid when a neighbour's predicted position comes this close.
+  avoidance_distance_m: 280.0  # [m] >= 0
+  # How far ahead own and neighbour positions are predicted.
+  avoidance_lookahead_s: 1.0  # [s] >= 0
+  # Avoidance waypoint offset away from the neighbour.
+  avoidance_away_m: 60.0  # [m] > 0
+  # Avoidance waypoint offset along the own heading.
+  avoidance_forward_m: 60.0  # [m] >= 0
+  # BS-CAP: a UAV with no route at all heads for the BS instead of taking the unmasked best
+  # score.
+  return_to_bs_without_route: false  # [-] true or false
+  # BS-connectivity from the global graph of all next waypoints (BS-CAP's code) instead of local
+  # Hello knowledge; for comparison only.
+  oracle_connectivity: false  # [-] true or false
+  # ConCov: weight of the attraction; 1 - omega weighs the repulsion.
+  concov_omega: 0.5  # [-] in [0, 1]
+  # ConCov: attract toward the lowest-hop neighbour when it is farther than this fraction of R.
+  concov_attract_fraction: 0.6  # [-] in (0, 1]
+  # ConCov: the map edges repel within this distance.
+  concov_edge_range_m: 300.0  # [m] >= 0
+  # ConCov: strength of the edge repulsion relative to a neighbour's.
+  concov_edge_gain: 2.0  # [-] >= 0
+  # ConCov: the waypoint is this far along the computed heading.
+  concov_lookahead_m: 200.0  # [m] > 0
+
+# The periodic Hello every UAV and the BS broadcast (neighbours, pheromone, hop count).
+hello:
+  # Hello period (BS-CAP's published setting).
+  period_s: 2.0  # [s] > 0
+  # Each interval is period_s + U(-jitter_s, +jitter_s); < period_s.
+  jitter_s: 0.2  # [s] >= 0
+  # A neighbour is dropped after this many missed periods.
+  missed_periods: 2  # [-] >= 1
+  # Extra silence allowed before the drop, so a late jittered Hello is no false drop.
+  expiry_grace_s: 0.2  # [s] >= 0
+  # Largest hop count to the BS a Hello announces (4-bit field); more = none.
+  max_hop_count: 15  # [hops] >= 1
+
+# Route discovery, route cost, pipe maintenance and topology control (paper eqs. 1-4).
+routing:
+  # Routing scheme: aodv, pipe, tc-pipe, relay or concov-pipe.
+  scheme: tc-pipe  # [-] one of aodv, pipe, tc-pipe, relay, concov-pipe
+  # Route cost weight of HC_R / HC_min; w1 + w2 = 1.
+  w1: 0.5  # [-] in [0, 1]
+  # Route cost weight of IL_R / (IL_min + alpha IL_R).
+  w2: 0.5  # [-] in [0, 1]
+  # Scaling of IL_R in the denominator of the IL cost term.
+  alpha: 0.3  # [-] >= 0
+  # Only routes with HC_R <= HC_min + hc_slack are considered.
+  hc_slack: 3  # [hops] >= 0
+  # The pipe is the route's nodes and their neighbours within this.
+  pipe_hops: 2  # [hops] >= 0
+  # Period of the BS's Notify_Source with the pipe topology.
+  notify_period_s: 2.0  # [s] > 0
+  # The source collects RREPs this long after the first; > bs_answer_window_s.
+  rrep_window_s: 0.5  # [s] > 0
+  # The BS answers every distinct RREQ copy arriving this long after the first.
+  bs_answer_window_s: 0.1  # [s] >= 0
+  # Wait for a first RREP before a retry; doubles per retry (RFC 3561).
+  discovery_timeout_s: 1.0  # [s] > 0
+  # RREQ retries before a discovery is given up (RFC 3561: 2).
+  rreq_retries: 2  # [-] >= 0
+  # Lifetime of an (origin, RREQ id) entry for duplicate suppression.
+  rreq_cache_s: 6.0  # [s] > 0
+  # TC-Pipe Th: a route node with <= Th other neighbours announces a mask.
+  tc_threshold: 2  # [-] >= 0
+  # Mask side L = factor * R; the mask is 2L x L (paper: L = R).
+  mask_range_factor: 1.0  # [-] > 0
+  # Link lifetime when relative velocity is near zero.
+  llt_cap_s: 300.0  # [s] > 0
+  # En_th: nodes at or below it neither forward RREQs nor stay on routes.
+  en_th_pct: 20.0  # [%] in [0, 100]
+  # delta_e = factor * per-second drain in level flight (paper: twice).
+  delta_e_factor: 2.0  # [-] >= 0
+
+# Channel, data traffic and the demand-based distributed TDMA MAC.
+radio:
+  # Channel bit rate.
+  channel_rate_mbps: 11.0  # [Mbit/s] > 0
+  # Data packet size (paper: 1.5 kB).
+  packet_bytes: 1500  # [B] >= 1
+  # Data packet time to live; queued past it = dropped, lost.
+  ttl_s: 3.0  # [s] > 0
+  # Constant bit rate per target (paper studies 1 - 3.5).
+  data_rate_mbps: 2.0  # [Mbit/s] > 0
+  # MAC queue capacity (paper: large); TTL bounds it first.
+  queue_limit_packets: 10000  # [packets] >= 1
+  # Nodes within this many hops share slots; reused beyond.
+  interference_hops: 2  # [hops] >= 1
+  # Slots per frame a node keeps for control traffic.
+  min_control_slots: 1  # [-] >= 0
+  # Retransmissions of an unacknowledged unicast before a link break.
+  mac_retry_limit: 3  # [-] >= 0
+
+# Battery model, in percent (decision: the paper gives no numbers).
+energy:
+  # Initial battery levels are uniform in [min, max].
+  initial_min_pct: 60.0  # [%] in [0, 100]
+  # Upper end of the initial battery level range.
+  initial_max_pct: 100.0  # [%] in [0, 100]
+  # Drain independent of speed (avionics, motor at zero thrust).
+  idle_drain_pct_per_s: 0.01  # [%/s] >= 0
+  # Extra drain per m/s of airspeed, i.e. per metre flown.
+  speed_drain_pct_per_m: 0.00025  # [%/m] >= 0
+  # Extra drain per unit of excess load factor 1 / cos(bank) - 1.
+  bank_drain_pct_per_s: 0.005  # [%/s] >= 0
+  # Drain per megabit transmitted (data and control).
+  tx_drain_pct_per_mbit: 2.5e-05  # [%/Mbit] >= 0
+  # Whether a UAV below En_th flies back to the BS (it always leaves routes).
+  return_to_bs: false  # [-] true or false

@@ -1,0 +1,44 @@
+"""Names a scenario chooses variants by; each is the key of a registry elsewhere."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+__all__ = ["MobilityModel", "PheromoneMerge", "RoutingScheme", "TargetSet"]
+
+
+class RoutingScheme(StrEnum):
+    """Routing scheme (paper, section "Simulation Results"): the name used in the figures."""
+
+    AODV = "aodv"
+    PIPE = "pipe"
+    TC_PIPE = "tc-pipe"
+    RELAY = "relay"
+    CONCOV_PIPE = "concov-pipe"
+
+
+class MobilityModel(StrEnum):
+    """Mobility model. ``auto`` takes the model the routing scheme is defined with."""
+
+    AUTO = "auto"
+    BS_CAP = "bs-cap"
+    CONCOV = "concov"
+    RANDOM_WAYPOINT = "random-waypoint"
+
+
+class PheromoneMerge(StrEnum):
+    """What a Hello carries of the sender's pheromone map, merged by element-wise maximum."""
+
+    PATCH = "patch"
+    WHOLE_MAP = "whole-map"
+
+
+class TargetSet(StrEnum):
+    """The paper's target location sets (figure "Target locations")."""
+
+    C1 = "C1"
+    C2 = "C2"
+    C3 = "C3"
+    C4 = "C4"
+    C5 = "C5"
+    C6 = "C6"

@@ -1,0 +1,300 @@
+"""Scenario sections for the protocols: mobility, Hello, routing and the radio/MAC layer.
+
+Values are those of the paper and of the project's algorithms.md (BS-CAP's published code
+where the paper cites it; a documented decision where no source settles a point).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated
+
+from uav_agent.config.enums import MobilityModel, PheromoneMerge, RoutingScheme
+from uav_agent.config.params import Param
+
+__all__ = ["HelloConfig", "MobilityConfig", "RadioConfig", "RoutingConfig"]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MobilityConfig:
+    """BS-CAP (repel pheromone + connectivity), ConCov and random-waypoint parameters."""
+
+    model: Annotated[
+        MobilityModel,
+        Param(
+            "1",
+            "Mobility model; auto = the routing scheme's own (concov for concov-pipe, "
+            "bs-cap otherwise). Read Scenario.mobility_model for the model in effect.",
+        ),
+    ] = MobilityModel.AUTO
+    evaporation: Annotated[
+        float, Param("1", "Pheromone evaporation E per update (paper: 0.006).", ge=0, le=1)
+    ] = 0.006
+    diffusion: Annotated[
+        float, Param("1", "Pheromone diffusion D per update (paper: 0.006).", ge=0, le=1)
+    ] = 0.006
+    pheromone_period_s: Annotated[
+        float, Param("s", "Period of the evaporation/diffusion update.", gt=0)
+    ] = 1.0
+    pheromone_deposit: Annotated[
+        float, Param("1", "Value a cell of a UAV's map is set to when it enters it.", gt=0, le=1)
+    ] = 1.0
+    merge: Annotated[
+        PheromoneMerge,
+        Param(
+            "1",
+            "patch: Hellos carry the patch_cells x patch_cells cells around the sender "
+            "(paper); whole-map: the whole map (BS-CAP's published code).",
+        ),
+    ] = PheromoneMerge.PATCH
+    patch_cells: Annotated[
+        int, Param("cells", "Side of the pheromone patch in a Hello; odd.", ge=1)
+    ] = 5
+    beta: Annotated[
+        float,
+        Param("1", "Connectivity weight: alpha(deg) = deg / beta for deg <= beta.", gt=0, le=3),
+    ] = 1.5
+    degree_full_weight_fraction: Annotated[
+        float,
+        Param(
+            "1",
+            "A neighbour within this fraction of R of a candidate counts 1 towards its degree; "
+            "the weight then falls linearly to 0 at R.",
+            gt=0,
+            lt=1,
+        ),
+    ] = 0.6
+    candidate_step_cells: Annotated[
+        int, Param("cells", "Candidate waypoints are this many cells away.", ge=1)
+    ] = 2
+    candidate_turns_deg: Annotated[
+        tuple[float, ...],
+        Param(
+            "deg",
+            "Candidate directions relative to the current heading sector, clockwise.",
+            ge=-180,
+            le=180,
+        ),
+    ] = (-90.0, -45.0, 0.0, 45.0, 90.0)
+    acceptance_radius_m: Annotated[
+        float, Param("m", "A new waypoint is chosen within this distance of the current one.", gt=0)
+    ] = 50.0
+    edge_margin_m: Annotated[
+        float,
+        Param(
+            "m",
+            "Within this distance of the map edge (and at start) the least-pheromone of all "
+            "eight directions is taken.",
+            ge=0,
+        ),
+    ] = 40.0
+    avoidance_enabled: Annotated[
+        bool, Param("1", "Whether UAVs insert avoidance waypoints around close neighbours.")
+    ] = True
+    avoidance_distance_m: Annotated[
+        float,
+        Param("m", "Avoid when a neighbour's predicted position comes this close.", ge=0),
+    ] = 280.0
+    avoidance_lookahead_s: Annotated[
+        float, Param("s", "How far ahead own and neighbour positions are predicted.", ge=0)
+    ] = 1.0
+    avoidance_away_m: Annotated[
+        float, Param("m", "Avoidance waypoint offset away from the neighbour.", gt=0)
+    ] = 60.0
+    avoidance_forward_m: Annotated[
+        float, Param("m", "Avoidance waypoint offset along the own heading.", ge=0)
+    ] = 60.0
+    return_to_bs_without_route: Annotated[
+        bool,
+        Param(
+            "1",
+            "BS-CAP: a UAV with no route at all heads for the BS instead of taking the "
+            "unmasked best score.",
+        ),
+    ] = False
+    oracle_connectivity: Annotated[
+        bool,
+        Param(
+            "1",
+            "BS-connectivity from the global graph of all next waypoints (BS-CAP's code) instead "
+            "of local Hello knowledge; for comparison only.",
+        ),
+    ] = False
+    concov_omega: Annotated[
+        float,
+        Param("1", "ConCov: weight of the attraction; 1 - omega weighs the repulsion.", ge=0, le=1),
+    ] = 0.5
+    concov_attract_fraction: Annotated[
+        float,
+        Param(
+            "1",
+            "ConCov: attract toward the lowest-hop neighbour when it is farther than this "
+            "fraction of R.",
+            gt=0,
+            le=1,
+        ),
+    ] = 0.6
+    concov_edge_range_m: Annotated[
+        float, Param("m", "ConCov: the map edges repel within this distance.", ge=0)
+    ] = 300.0
+    concov_edge_gain: Annotated[
+        float, Param("1", "ConCov: strength of the edge repulsion relative to a neighbour's.", ge=0)
+    ] = 2.0
+    concov_lookahead_m: Annotated[
+        float, Param("m", "ConCov: the waypoint is this far along the computed heading.", gt=0)
+    ] = 200.0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class HelloConfig:
+    """The periodic Hello every UAV and the BS broadcast (neighbours, pheromone, hop count)."""
+
+    period_s: Annotated[float, Param("s", "Hello period (BS-CAP's published setting).", gt=0)] = 2.0
+    jitter_s: Annotated[
+        float, Param("s", "Each interval is period_s + U(-jitter_s, +jitter_s); < period_s.", ge=0)
+    ] = 0.2
+    missed_periods: Annotated[
+        int, Param("1", "A neighbour is dropped after this many missed periods.", ge=1)
+    ] = 2
+    expiry_grace_s: Annotated[
+        float,
+        Param(
+            "s",
+            "Extra silence allowed before the drop, so a late jittered Hello is no false drop.",
+            ge=0,
+        ),
+    ] = 0.2
+    max_hop_count: Annotated[
+        int,
+        Param(
+            "hops",
+            "Largest hop count to the BS a Hello announces (4-bit field); more = none.",
+            ge=1,
+        ),
+    ] = 15
+
+    @property
+    def neighbor_timeout_s(self) -> float:
+        """Silence after which a neighbour is dropped (4.2 s): missed periods + grace."""
+        return self.missed_periods * self.period_s + self.expiry_grace_s
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RoutingConfig:
+    """Route discovery, route cost, pipe maintenance and topology control (paper eqs. 1-4)."""
+
+    scheme: Annotated[
+        RoutingScheme, Param("1", "Routing scheme: aodv, pipe, tc-pipe, relay or concov-pipe.")
+    ] = RoutingScheme.TC_PIPE
+    w1: Annotated[
+        float, Param("1", "Route cost weight of HC_R / HC_min; w1 + w2 = 1.", ge=0, le=1)
+    ] = 0.5
+    w2: Annotated[
+        float, Param("1", "Route cost weight of IL_R / (IL_min + alpha IL_R).", ge=0, le=1)
+    ] = 0.5
+    alpha: Annotated[
+        float, Param("1", "Scaling of IL_R in the denominator of the IL cost term.", ge=0)
+    ] = 0.3
+    hc_slack: Annotated[
+        int, Param("hops", "Only routes with HC_R <= HC_min + hc_slack are considered.", ge=0)
+    ] = 3
+    pipe_hops: Annotated[
+        int, Param("hops", "The pipe is the route's nodes and their neighbours within this.", ge=0)
+    ] = 2
+    notify_period_s: Annotated[
+        float, Param("s", "Period of the BS's Notify_Source with the pipe topology.", gt=0)
+    ] = 2.0
+    rrep_window_s: Annotated[
+        float,
+        Param(
+            "s", "The source collects RREPs this long after the first; > bs_answer_window_s.", gt=0
+        ),
+    ] = 0.5
+    bs_answer_window_s: Annotated[
+        float,
+        Param(
+            "s", "The BS answers every distinct RREQ copy arriving this long after the first.", ge=0
+        ),
+    ] = 0.1
+    discovery_timeout_s: Annotated[
+        float,
+        Param("s", "Wait for a first RREP before a retry; doubles per retry (RFC 3561).", gt=0),
+    ] = 1.0
+    rreq_retries: Annotated[
+        int, Param("1", "RREQ retries before a discovery is given up (RFC 3561: 2).", ge=0)
+    ] = 2
+    rreq_cache_s: Annotated[
+        float, Param("s", "Lifetime of an (origin, RREQ id) entry for duplicate suppression.", gt=0)
+    ] = 6.0
+    tc_threshold: Annotated[
+        int,
+        Param("1", "TC-Pipe Th: a route node with <= Th other neighbours announces a mask.", ge=0),
+    ] = 2
+    mask_range_factor: Annotated[
+        float,
+        Param("1", "Mask side L = factor * R; the mask is 2L x L (paper: L = R).", gt=0),
+    ] = 1.0
+    llt_cap_s: Annotated[
+        float, Param("s", "Link lifetime when relative velocity is near zero.", gt=0)
+    ] = 300.0
+    en_th_pct: Annotated[
+        float,
+        Param(
+            "%",
+            "En_th: nodes at or below it neither forward RREQs nor stay on routes.",
+            ge=0,
+            le=100,
+        ),
+    ] = 20.0
+    delta_e_factor: Annotated[
+        float,
+        Param("1", "delta_e = factor * per-second drain in level flight (paper: twice).", ge=0),
+    ] = 2.0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RadioConfig:
+    """Channel, data traffic and the demand-based distributed TDMA MAC."""
+
+    channel_rate_mbps: Annotated[float, Param("Mbit/s", "Channel bit rate.", gt=0)] = 11.0
+    packet_bytes: Annotated[int, Param("B", "Data packet size (paper: 1.5 kB).", ge=1)] = 1500
+    ttl_s: Annotated[
+        float, Param("s", "Data packet time to live; queued past it = dropped, lost.", gt=0)
+    ] = 3.0
+    data_rate_mbps: Annotated[
+        float,
+        Param("Mbit/s", "Constant bit rate per target (paper studies 1 - 3.5).", gt=0),
+    ] = 2.0
+    queue_limit_packets: Annotated[
+        int, Param("packets", "MAC queue capacity (paper: large); TTL bounds it first.", ge=1)
+    ] = 10000
+    interference_hops: Annotated[
+        int, Param("hops", "Nodes within this many hops share slots; reused beyond.", ge=1)
+    ] = 2
+    min_control_slots: Annotated[
+        int, Param("1", "Slots per frame a node keeps for control traffic.", ge=0)
+    ] = 1
+    mac_retry_limit: Annotated[
+        int,
+        Param("1", "Retransmissions of an unacknowledged unicast before a link break.", ge=0),
+    ] = 3
+
+    @property
+    def packet_bits(self) -> int:
+        """Bits in a data packet (12000)."""
+        return self.packet_bytes * 8
+
+    @property
+    def slot_s(self) -> float:
+        """TDMA slot: one data packet at the channel rate (1.09 ms)."""
+        return self.packet_bits / (self.channel_rate_mbps * 1e6)
+
+    @property
+    def packets_per_s(self) -> float:
+        """Data packets a target generates per second (166.7 at 2 Mbit/s)."""
+        return self.data_rate_mbps * 1e6 / self.packet_bits
+
+    @property
+    def packet_interval_s(self) -> float:
+        """Time between two data packets of a target (6 ms at 2 Mbit/s)."""
+        return 1.0 / self.packets_per_s
