@@ -10,10 +10,10 @@ import logging
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from types import FrameType
 
-from fw_sim.autopilot.modes import parse_mode
+from fw_sim.autopilot.modes import PlaneMode, parse_mode
 from fw_sim.clock import ScaledClock
 from fw_sim.geo import GeoFrame
 from fw_sim.mavlink.codec import signing_key
@@ -96,6 +96,13 @@ def _positive(text: str) -> float:
     return value
 
 
+def _mode(text: str) -> PlaneMode:
+    try:
+        return parse_mode(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="fw-sim",
@@ -151,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument(
         "--airborne",
-        type=parse_mode,
+        type=_mode,
         default=None,
         metavar="MODE",
         help="start armed and flying in MODE (e.g. GUIDED, LOITER, AUTO) instead of "
@@ -303,7 +310,9 @@ def serve(
     return 0
 
 
-def _chain(previous, clock: ScaledClock):  # type: ignore[no-untyped-def]
+def _chain(
+    previous: Callable[[str, float], None] | None, clock: ScaledClock
+) -> Callable[[str, float], None]:
     def on_change(name: str, value: float) -> None:
         if previous is not None:
             previous(name, value)

@@ -355,18 +355,21 @@ class VehicleEndpoint:
         if self.silent:
             self.vehicle.events.clear()
             return
-        self._drain_events(now)
+        listening = bool(self.peers)
+        if listening:
+            self._drain_events(now)
+        else:
+            # Nobody to tell: keep the schedule moving but build nothing.
+            self.vehicle.events.clear()
         if now + 1e-9 >= self._next_heartbeat:
-            self.queue_now(self.build_by_id(M.MAVLINK_MSG_ID_HEARTBEAT, now))
+            if listening:
+                self.queue_now(self.build_by_id(M.MAVLINK_MSG_ID_HEARTBEAT, now))
             self._next_heartbeat += HEARTBEAT_INTERVAL
             if self._next_heartbeat <= now:
                 self._next_heartbeat = now + HEARTBEAT_INTERVAL
-        if self.peers:
-            # Nobody listening: keep the schedule moving but build nothing.
-            for msg_id in self.schedule.due(now):
+        for msg_id in self.schedule.due(now):
+            if listening:
                 self.queue_now(self.build_by_id(msg_id, now))
-        else:
-            self.schedule.due(now)
         self._queue_all(self.mission.handle_timer(now))
 
     def get_timer(self) -> float | None:
