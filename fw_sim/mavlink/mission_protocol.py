@@ -13,18 +13,15 @@ vehicle endpoint defines it). ``get_timer()`` is the next absolute deadline.
 
 Each mission type (flight plan, fence, rally) has its own transaction slot and its own stored
 plan, because the spec requires the types to be "stored and handled separately/independently".
-Per slot the transaction is one of::
+Per slot the transaction is one of (the full table is ``TRANSITIONS``)::
 
-                 MISSION_COUNT (n > 0)                  last item accepted -> ACK ACCEPTED
-      +-------+ ------------------------> +-----------+ ---------------------------------+
-      | IDLE  |                           | RECEIVING |  bad item / timeout -> ACK error |
-      +-------+ <------------------------ +-----------+ ---------------------------------+
-        |   ^        (back to IDLE)
-        |   |  GCS's MISSION_ACK / bad seq / idle timeout
-        v   |
-      +---------+
-      | SENDING |   MISSION_REQUEST_LIST -> MISSION_COUNT, then items on request
-      +---------+
+             MISSION_COUNT n > 0                  last item accepted: plan replaced, ACCEPTED
+      IDLE ----------------------> RECEIVING ---> IDLE
+      |  ^                          |  ^   |      bad item or retries used up: error ACK;
+      |  | GCS's MISSION_ACK,       |  |   +----> the uploader cancels: no ACK; old plan kept
+      |  | bad seq, idle timeout    +--+ next item, re-request
+      v  |
+      SENDING    MISSION_REQUEST_LIST -> MISSION_COUNT; a MISSION_COUNT moves on to RECEIVING
 
 Items a download asks for are served from the committed plan in any state but RECEIVING, so
 SENDING is bookkeeping (it ends on the GCS's MISSION_ACK) and never blocks a second GCS that
@@ -571,6 +568,8 @@ def _item_from_msg(
         z=z,
         mission_type=int(mission_type),
     )
+    if result is MissionResult.ACCEPTED:
+        result = validate_item(item, mission_type)
     return item, result
 
 

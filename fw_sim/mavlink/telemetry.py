@@ -226,8 +226,12 @@ def build_mission_current(v: SimVehicle, now: float) -> Any:
         state = M.MISSION_STATE_COMPLETE
     else:
         state = M.MISSION_STATE_NOT_STARTED if v.current_seq() <= 1 else M.MISSION_STATE_PAUSED
+    # The spec's total leaves out a home item 0, and is UINT16_MAX with no mission at all.
+    total = len(items) - 1 if v.item0_is_home else len(items)
+    if total <= 0:
+        total = 0xFFFF
     return M.MAVLink_mission_current_message(
-        v.current_seq(), len(items), state, 1 if v.mode == PlaneMode.AUTO else 0
+        v.current_seq(), total, state, 1 if v.mode == PlaneMode.AUTO else 0
     )
 
 
