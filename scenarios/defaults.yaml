@@ -109,6 +109,9 @@ mobility:
   candidate_turns_deg: [-90.0, -45.0, 0.0, 45.0, 90.0]  # [deg] each in [-180, 180]
   # A new waypoint is chosen within this distance of the current one.
   acceptance_radius_m: 50.0  # [m] > 0
+  # A waypoint left behind within this distance also counts as reached (a fixed wing at its bank
+  # limit cannot always pass within the acceptance radius).
+  pass_radius_m: 250.0  # [m] > 0
   # Within this distance of the map edge (and at start) the least-pheromone of all eight
   # directions is taken.
   edge_margin_m: 40.0  # [m] >= 0

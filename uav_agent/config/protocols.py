@@ -79,6 +79,15 @@ class MobilityConfig:
     acceptance_radius_m: Annotated[
         float, Param("m", "A new waypoint is chosen within this distance of the current one.", gt=0)
     ] = 50.0
+    pass_radius_m: Annotated[
+        float,
+        Param(
+            "m",
+            "A waypoint left behind within this distance also counts as reached (a fixed wing "
+            "at its bank limit cannot always pass within the acceptance radius).",
+            gt=0,
+        ),
+    ] = 250.0
     edge_margin_m: Annotated[
         float,
         Param(

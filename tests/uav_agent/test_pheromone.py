@@ -1,0 +1,250 @@
+"""Grid, repel-pheromone map and TC-Pipe masks. Expected values are worked by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uav_agent.mobility.grid import Grid
+from uav_agent.mobility.mask import (
+    MaskOrientation,
+    combine_masks,
+    mask_rectangle,
+    orientation_for_route,
+)
+from uav_agent.mobility.pheromone import PheromoneMap, dequantise, quantise
+
+# --- grid -------------------------------------------------------------------------------
+
+
+def test_default_grid_is_60_by_60_cells() -> None:
+    g = Grid()
+    assert (g.nx, g.ny) == (60, 60)
+    assert g.shape == (60, 60)
+
+
+def test_cell_of_and_centre() -> None:
+    g = Grid()
+    assert g.cell_of(0.0, 0.0) == (0, 0)
+    assert g.cell_of(3050.0, 199.9) == (30, 1)
+    assert g.cell_of(5999.9, 5999.9) == (59, 59)
+    assert g.cell_of(6000.0, 10.0) == (60, 0)  # the east edge belongs to no map cell
+    assert g.cell_of(-0.1, 10.0) == (-1, 0)
+    assert g.cell_centre(30, 2) == (3050.0, 250.0)
+
+
+def test_in_map_is_half_open() -> None:
+    g = Grid()
+    assert g.in_map(0.0, 0.0)
+    assert g.in_map(5999.0, 5999.0)
+    assert not g.in_map(6000.0, 100.0)
+    assert not g.in_map(100.0, -1.0)
+    assert g.cell_in_map(59, 0) and not g.cell_in_map(60, 0) and not g.cell_in_map(0, -1)
+    assert g.clamp_cell(-3, 70) == (0, 59)
+    assert g.distance_to_edge(3000.0, 30.0) == 30.0
+
+
+def test_grid_rejects_extent_not_multiple_of_cell() -> None:
+    with pytest.raises(ValueError):
+        Grid(width_m=6050.0, height_m=6000.0, cell_m=100.0)
+
+
+# --- deposit, evaporation and diffusion -------------------------------------------------
+
+
+def small(nx: int, ny: int, e: float = 0.1, d: float = 0.2) -> PheromoneMap:
+    return PheromoneMap(Grid(nx * 100.0, ny * 100.0, 100.0), evaporation=e, diffusion=d)
+
+
+def test_deposit_sets_not_adds() -> None:
+    m = small(3, 3)
+    m.deposit((1, 2))
+    m.deposit((1, 2))
+    assert m.values[2, 1] == 1.0  # [iy, ix]
+    assert m.values.sum() == 1.0
+    m.deposit((5, 5))  # off the map: ignored
+    assert m.values.sum() == 1.0
+
+
+def test_evaporate_and_diffuse_single_source_hand_worked() -> None:
+    # E = 0.1, D = 0.2, so D/8 = 0.025. A lone 1.0 in the middle of a 3 x 3 map:
+    # centre: 0.9 * (0.8 * 1 + 0.025 * 0) = 0.72; each of the 8 cells around it:
+    # 0.9 * (0.8 * 0 + 0.025 * 1) = 0.0225.
+    m = small(3, 3)
+    m.deposit((1, 1))
+    m.evaporate_and_diffuse(current_cell=None)
+    expected = np.full((3, 3), 0.0225)
+    expected[1, 1] = 0.72
+    np.testing.assert_allclose(m.values, expected, rtol=0, atol=1e-15)
+
+
+def test_evaporate_and_diffuse_uses_previous_map_and_zero_padding() -> None:
+    # One row of 3 cells holding [1.0, 0.5, 0.0]; off-map neighbours count as 0.
+    # cell 0: 0.9 * (0.8 * 1.0 + 0.025 * 0.5)       = 0.9 * 0.8125 = 0.73125
+    # cell 1: 0.9 * (0.8 * 0.5 + 0.025 * (1.0 + 0)) = 0.9 * 0.425  = 0.3825
+    # cell 2: 0.9 * (0.8 * 0.0 + 0.025 * 0.5)       = 0.9 * 0.0125 = 0.01125
+    m = PheromoneMap(
+        Grid(300.0, 100.0, 100.0), evaporation=0.1, diffusion=0.2, values=[[1.0, 0.5, 0.0]]
+    )
+    m.evaporate_and_diffuse()
+    np.testing.assert_allclose(m.values, [[0.73125, 0.3825, 0.01125]], rtol=0, atol=1e-15)
+
+
+def test_evaporate_and_diffuse_corner_loses_mass_off_map() -> None:
+    # A 1.0 in the SW corner of a 3 x 3 map: it keeps 0.72, and only its 3 on-map
+    # neighbours get 0.0225 each; the 5 off-map neighbours' share is lost.
+    m = small(3, 3)
+    m.deposit((0, 0))
+    m.evaporate_and_diffuse()
+    assert m.values[0, 0] == pytest.approx(0.72, abs=1e-15)
+    for ix, iy in ((1, 0), (0, 1), (1, 1)):
+        assert m.values[iy, ix] == pytest.approx(0.0225, abs=1e-15)
+    assert m.values.sum() == pytest.approx(0.72 + 3 * 0.0225, abs=1e-14)
+
+
+def test_evaporate_and_diffuse_paper_rates_and_redeposit() -> None:
+    # E = D = 0.006: centre 0.994 * 0.994 = 0.988036; neighbours 0.994 * 0.006 / 8 = 0.0007455.
+    m = PheromoneMap(Grid(500.0, 500.0, 100.0))
+    m.deposit((2, 2))
+    m.evaporate_and_diffuse()
+    assert m.values[2, 2] == pytest.approx(0.988036, abs=1e-12)
+    assert m.values[1, 3] == pytest.approx(0.0007455, abs=1e-12)
+    assert m.values[0, 0] == 0.0
+    # The UAV sits in cell (2, 2): after the step its own cell is back at 1.0.
+    m.evaporate_and_diffuse(current_cell=(2, 2))
+    assert m.values[2, 2] == 1.0
+
+
+# --- quantisation, patches and merges ---------------------------------------------------
+
+
+def test_quantise_is_floor_to_6_bits() -> None:
+    assert quantise(1.0) == 63
+    assert quantise(0.5) == 31  # 31.5 floors to 31: never inflate
+    assert quantise(0.0) == 0
+    assert quantise(1.5) == 63 and quantise(-0.2) == 0
+    codes = np.arange(64, dtype=np.uint8)
+    np.testing.assert_array_equal(quantise(dequantise(codes)), codes)
+
+
+def test_extract_patch_centre_and_offsets() -> None:
+    m = PheromoneMap(Grid())
+    m.deposit((10, 20))  # centre
+    m.deposit((12, 19))  # dx = +2, dy = -1
+    patch = m.extract_patch((10, 20))
+    assert patch.shape == (5, 5)
+    assert patch[2, 2] == 63
+    assert patch[1, 4] == 63  # [dy + 2, dx + 2]
+    assert patch.sum() == 126
+
+
+def test_extract_patch_off_map_cells_read_zero() -> None:
+    m = PheromoneMap(Grid(), values=np.ones((60, 60)))
+    patch = m.extract_patch((0, 59))  # NW corner: west columns and north rows are off-map
+    expected = np.zeros((5, 5), dtype=np.uint8)
+    expected[0:3, 2:5] = 63  # dy in -2..0, dx in 0..2
+    np.testing.assert_array_equal(patch, expected)
+
+
+def test_merge_patch_is_elementwise_max() -> None:
+    m = PheromoneMap(Grid())
+    m.deposit((30, 30))
+    codes = np.zeros((5, 5), dtype=np.uint8)
+    codes[2, 2] = 10  # lower than our 1.0: ignored
+    codes[0, 0] = 42  # cell (28, 28)
+    m.merge_patch((30, 30), codes)
+    assert m.values[30, 30] == 1.0
+    assert m.values[28, 28] == pytest.approx(42 / 63)
+    assert m.values.sum() == pytest.approx(1.0 + 42 / 63)
+
+
+def test_merge_patch_drops_off_map_part() -> None:
+    m = PheromoneMap(Grid())
+    codes = np.full((5, 5), 63, dtype=np.uint8)
+    m.merge_patch((0, 0), codes)  # only the 3 x 3 NE quarter lands on the map
+    assert m.values.sum() == pytest.approx(9.0)
+    assert m.values[0:3, 0:3].min() == 1.0
+
+
+def test_merge_patch_rejects_bad_codes() -> None:
+    m = PheromoneMap(Grid())
+    with pytest.raises(ValueError):
+        m.merge_patch((5, 5), np.full((5, 5), 64))
+    with pytest.raises(ValueError):
+        m.merge_patch((5, 5), np.zeros((3, 3), dtype=np.uint8))
+
+
+def test_merge_map_whole_map_max() -> None:
+    a = small(3, 3)
+    a.deposit((0, 0))
+    other = np.zeros((3, 3))
+    other[0, 0] = 0.3
+    other[2, 1] = 0.7
+    a.merge_map(other)
+    assert a.values[0, 0] == 1.0
+    assert a.values[2, 1] == 0.7
+
+
+def test_values_view_is_read_only() -> None:
+    m = small(3, 3)
+    with pytest.raises(ValueError):
+        m.values[0, 0] = 1.0
+
+
+# --- scoring kernel and mask ------------------------------------------------------------
+
+
+def test_kernel_single_cell_hand_worked() -> None:
+    # (1/12) [[1,1,1],[1,4,1],[1,1,1]] around a lone 1.0: 4/12 at it, 1/12 next to it.
+    m = small(5, 5)
+    m.deposit((2, 2))
+    s = m.scoring_map()
+    assert s[2, 2] == pytest.approx(4 / 12)
+    assert s[1, 1] == pytest.approx(1 / 12) and s[2, 3] == pytest.approx(1 / 12)
+    assert s[0, 0] == 0.0
+
+
+def test_kernel_edges_zero_padded_and_off_map_candidate_is_one() -> None:
+    m = PheromoneMap(Grid(500.0, 500.0, 100.0), values=np.ones((5, 5)))
+    # Interior: 12/12; corner: 4 + 3 on-map neighbours = 7/12; edge: 4 + 5 = 9/12.
+    p = m.candidate_pheromone([(2, 2), (0, 0), (2, 0), (-1, 2), (2, 5)])
+    np.testing.assert_allclose(p, [1.0, 7 / 12, 9 / 12, 1.0, 1.0])
+    m0 = PheromoneMap(Grid(500.0, 500.0, 100.0))
+    np.testing.assert_allclose(m0.candidate_pheromone([(0, 0), (5, 0)]), [0.0, 1.0])
+
+
+def test_mask_zeroes_pheromone_before_smoothing() -> None:
+    m = PheromoneMap(Grid(500.0, 500.0, 100.0), values=np.ones((5, 5)))
+    mask = np.zeros((5, 5), dtype=np.bool_)
+    mask[2, 2] = True
+    # Centre cell zeroed: 8 neighbours of 1 and 4 x 0 -> 8/12. Raw map untouched.
+    assert m.candidate_pheromone([(2, 2)], mask)[0] == pytest.approx(8 / 12)
+    assert m.values[2, 2] == 1.0
+
+
+def test_mask_rectangle_is_21_by_11_and_oriented() -> None:
+    g = Grid()
+    ew = mask_rectangle(g, (30, 30), MaskOrientation.EAST_WEST)
+    assert ew.sum() == 21 * 11
+    ys, xs = np.nonzero(ew)
+    assert (xs.min(), xs.max(), ys.min(), ys.max()) == (20, 40, 25, 35)
+    ns = mask_rectangle(g, (30, 30), MaskOrientation.NORTH_SOUTH)
+    ys, xs = np.nonzero(ns)
+    assert (xs.min(), xs.max(), ys.min(), ys.max()) == (25, 35, 20, 40)
+
+
+def test_mask_rectangle_clipped_at_map_edge_and_combined() -> None:
+    g = Grid()
+    corner = mask_rectangle(g, (0, 0), MaskOrientation.EAST_WEST)
+    assert corner.sum() == 11 * 6  # ix 0..10, iy 0..5
+    both = combine_masks(
+        g, [((0, 0), MaskOrientation.EAST_WEST), ((59, 59), MaskOrientation.EAST_WEST)]
+    )
+    assert both is not None and both.sum() == 2 * 11 * 6
+    assert combine_masks(g, []) is None
+
+
+def test_orientation_perpendicular_to_route() -> None:
+    # A route running north-south gets a mask whose long side runs east-west.
+    assert orientation_for_route((3000.0, 0.0), (3100.0, 900.0)) == MaskOrientation.EAST_WEST
+    assert orientation_for_route((0.0, 0.0), (900.0, 100.0)) == MaskOrientation.NORTH_SOUTH

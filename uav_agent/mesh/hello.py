@@ -1,0 +1,324 @@
+"""The Hello message: what every UAV and the BS broadcasts every Hello period.
+
+Wire layout (version 1), after the common 5-byte header (see
+:mod:`uav_agent.mesh.packet_types`); offsets are into the body, all fields big-endian::
+
+    off size field                 encoding
+      0    2 node_id               u16
+      2    4 send_time             u32, milliseconds of the sender's clock
+      6    4 position east         i32, centimetres
+     10    4 position north        i32, centimetres
+     14    2 velocity east         i16, cm/s
+     16    2 velocity north        i16, cm/s
+     18    2 next-waypoint cell    u8 ix, u8 iy; (255, 255) = none
+     20    2 patch centre cell     u8 ix, u8 iy (the sender's cell)
+     22   19 pheromone patch       25 x 6-bit codes, packed MSB first, 2 zero pad bits
+     41    1 hop count to BS       u8, 255 = no route
+     42    2 residual energy En    u16, 0.01 % (0..10000)
+     44    1 IL                    u8, interfering active links
+     45    1 flags                 bit 0 mask announced, bit 1 mask orientation
+                                   (0 east-west, 1 north-south), bit 2 target UAV
+                                   (monitoring the target in the next-waypoint
+                                   cell), bits 3-7 zero
+     46    2 mask centre cell      u8 ix, u8 iy; (255, 255) iff no mask
+     48    1 neighbour count n     u8
+     49   8n neighbour entries     each: u16 id, u16 LLT (0.1 s), u16 En (0.01 %),
+                                   u8 IL, u8 flags (bit 0 link active, bits 1-7 zero)
+
+    body = 49 + 8 n bytes; packet = 54 + 8 n bytes.
+
+The patch holds the 5 x 5 cells around the patch centre in row-major order, southernmost
+row first, west to east within a row (the ``[iy, ix]`` convention): code ``k`` at index
+``5 (dy + 2) + (dx + 2)``. Cells are ``(ix, iy)`` grid indices, 0..254 each.
+
+Encoding is canonical: every byte string that decodes re-encodes to itself (reserved bits
+and unused fields must be zero or the "none" value). Decoding bad bytes raises only
+:class:`~uav_agent.mesh.packet_types.WireFormatError`.
+"""
+
+from __future__ import annotations
+
+import operator
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uav_agent.mesh.codec import Reader, Writer, fixed_point
+from uav_agent.mesh.packet_types import (
+    HEADER_SIZE,
+    PacketType,
+    WireFormatError,
+    frame,
+    unframe,
+)
+from uav_agent.mobility.grid import Cell, Vec2
+from uav_agent.mobility.mask import MaskOrientation
+
+HOP_INFINITE = 255
+"""Wire value of "no route to the BS"."""
+CELL_NONE = 255
+"""Wire value of both cell bytes when there is no cell."""
+PATCH_CELLS = 25
+PATCH_BYTES = 19  # ceil(25 * 6 / 8)
+FIXED_BODY_SIZE = 49
+NEIGHBOUR_ENTRY_SIZE = 8
+
+_FLAG_MASK = 0x01
+_FLAG_MASK_NORTH_SOUTH = 0x02
+_FLAG_TARGET = 0x04
+_FLAG_LINK_ACTIVE = 0x01
+_NAME = "Hello"
+
+
+@dataclass(frozen=True, slots=True)
+class MaskAnnouncement:
+    """A TC-Pipe pheromone mask announced by a node on an active route."""
+
+    centre_cell: Cell
+    orientation: MaskOrientation
+
+
+@dataclass(frozen=True, slots=True)
+class NeighbourEntry:
+    """One entry of the per-neighbour list (sent by nodes next to an active route).
+
+    Attributes:
+        node_id: the neighbour.
+        llt_s: predicted lifetime of the link to it, seconds (0..6553.5; cap before).
+        energy_pct: its residual energy, percent.
+        il: its interfering-link count.
+        link_active: whether the link carried data in the last Hello period.
+    """
+
+    node_id: int
+    llt_s: float
+    energy_pct: float
+    il: int
+    link_active: bool
+
+
+@dataclass(frozen=True, slots=True)
+class Hello:
+    """A Hello. Values are SI; encoding quantises them (see the module docstring).
+
+    Attributes:
+        node_id: sender id.
+        send_time_s: sender's time of sending, seconds (quantised to 1 ms).
+        position: sender's ``(e, n)``, metres (quantised to 1 cm).
+        velocity: sender's ``(ve, vn)``, m/s (quantised to 1 cm/s).
+        patch_centre_cell: the cell the patch is centred on (the sender's cell).
+        patch: 25 6-bit pheromone codes (0..63), order as in the module docstring.
+        hop_count: hops to the BS (BS = 0), or None for no route.
+        energy_pct: residual energy En, percent (quantised to 0.01 %).
+        il: interfering-link count IL.
+        next_waypoint_cell: the cell of the sender's next waypoint, or None.
+        mask: the sender's announced TC-Pipe mask, or None.
+        neighbours: the per-neighbour list (empty unless next to an active route).
+        monitoring_target: the sender is a target UAV circling the target that lies in its
+            ``next_waypoint_cell`` (so that others leave that target to it).
+    """
+
+    node_id: int
+    send_time_s: float
+    position: Vec2
+    velocity: Vec2
+    patch_centre_cell: Cell
+    patch: tuple[int, ...]
+    hop_count: int | None
+    energy_pct: float
+    il: int
+    next_waypoint_cell: Cell | None = None
+    mask: MaskAnnouncement | None = None
+    neighbours: tuple[NeighbourEntry, ...] = ()
+    monitoring_target: bool = False
+
+    @staticmethod
+    def size_for(n_neighbours: int) -> int:
+        """Encoded size in bytes (header included) with ``n_neighbours`` entries."""
+        return HEADER_SIZE + FIXED_BODY_SIZE + NEIGHBOUR_ENTRY_SIZE * n_neighbours
+
+    @property
+    def encoded_size(self) -> int:
+        """Encoded size in bytes, header included."""
+        return self.size_for(len(self.neighbours))
+
+    def patch_array(self) -> NDArray[np.uint8]:
+        """The patch as a 5 x 5 array of codes indexed ``[dy + 2, dx + 2]``."""
+        return np.array(self.patch, dtype=np.uint8).reshape(5, 5)
+
+    def encode(self) -> bytes:
+        """The whole packet (header + body). Raises WireFormatError for unencodable values."""
+        w = Writer(_NAME)
+        w.u16(self.node_id, "node_id")
+        w.u32(fixed_point(self.send_time_s, 1000.0, _NAME, "send_time"), "send_time")
+        w.i32(fixed_point(self.position[0], 100.0, _NAME, "position_e"), "position_e")
+        w.i32(fixed_point(self.position[1], 100.0, _NAME, "position_n"), "position_n")
+        w.i16(fixed_point(self.velocity[0], 100.0, _NAME, "velocity_e"), "velocity_e")
+        w.i16(fixed_point(self.velocity[1], 100.0, _NAME, "velocity_n"), "velocity_n")
+        _write_cell(w, self.next_waypoint_cell, "next_waypoint_cell")
+        _write_cell(w, self.patch_centre_cell, "patch_centre_cell")
+        w.raw(pack_patch(self.patch))
+        hop = HOP_INFINITE if self.hop_count is None else self.hop_count
+        if self.hop_count is not None and not 0 <= self.hop_count < HOP_INFINITE:
+            raise WireFormatError(f"{_NAME}.hop_count: {self.hop_count} out of range 0..254")
+        w.u8(hop, "hop_count")
+        _write_energy(w, self.energy_pct, "energy")
+        w.u8(self.il, "il")
+        flags = 0
+        if self.monitoring_target:
+            if self.next_waypoint_cell is None:
+                raise WireFormatError(f"{_NAME}.flags: a target UAV must announce its cell")
+            flags |= _FLAG_TARGET
+        if self.mask is not None:
+            flags |= _FLAG_MASK
+            if self.mask.orientation == MaskOrientation.NORTH_SOUTH:
+                flags |= _FLAG_MASK_NORTH_SOUTH
+        w.u8(flags, "flags")
+        _write_cell(w, None if self.mask is None else self.mask.centre_cell, "mask_cell")
+        w.u8(len(self.neighbours), "neighbour_count")
+        for k, nb in enumerate(self.neighbours):
+            f = f"neighbours[{k}]"
+            w.u16(nb.node_id, f"{f}.node_id")
+            w.u16(fixed_point(nb.llt_s, 10.0, _NAME, f"{f}.llt"), f"{f}.llt")
+            _write_energy(w, nb.energy_pct, f"{f}.energy")
+            w.u8(nb.il, f"{f}.il")
+            w.u8(_FLAG_LINK_ACTIVE if nb.link_active else 0, f"{f}.flags")
+        return frame(PacketType.HELLO, w.getvalue())
+
+    @classmethod
+    def decode(cls, data: bytes | bytearray | memoryview) -> Hello:
+        """Parse a whole packet. Raises only WireFormatError."""
+        r = Reader(unframe(data, PacketType.HELLO), _NAME)
+        node_id = r.u16("node_id")
+        send_time_s = r.u32("send_time") / 1000.0
+        position = (r.i32("position_e") / 100.0, r.i32("position_n") / 100.0)
+        velocity = (r.i16("velocity_e") / 100.0, r.i16("velocity_n") / 100.0)
+        next_wp = _read_cell(r, "next_waypoint_cell")
+        centre = _read_cell(r, "patch_centre_cell")
+        if centre is None:
+            raise r.error("patch_centre_cell", "must be a cell, not none")
+        patch = unpack_patch(r.raw(PATCH_BYTES, "patch"))
+        hop = r.u8("hop_count")
+        energy = _read_energy(r, "energy")
+        il = r.u8("il")
+        flags = r.u8("flags")
+        if flags & ~(_FLAG_MASK | _FLAG_MASK_NORTH_SOUTH | _FLAG_TARGET):
+            raise r.error("flags", f"reserved bits set (0x{flags:02x})")
+        if flags & _FLAG_TARGET and next_wp is None:
+            raise r.error("flags", "target UAV flag without a next-waypoint cell")
+        mask_cell = _read_cell(r, "mask_cell")
+        mask: MaskAnnouncement | None = None
+        if flags & _FLAG_MASK:
+            if mask_cell is None:
+                raise r.error("mask_cell", "mask flag set but no cell")
+            orientation = (
+                MaskOrientation.NORTH_SOUTH
+                if flags & _FLAG_MASK_NORTH_SOUTH
+                else MaskOrientation.EAST_WEST
+            )
+            mask = MaskAnnouncement(mask_cell, orientation)
+        elif mask_cell is not None or flags & _FLAG_MASK_NORTH_SOUTH:
+            raise r.error("mask_cell", "mask fields set without the mask flag")
+        count = r.u8("neighbour_count")
+        entries = []
+        for k in range(count):
+            f = f"neighbours[{k}]"
+            nb_id = r.u16(f"{f}.node_id")
+            llt = r.u16(f"{f}.llt") / 10.0
+            nb_energy = _read_energy(r, f"{f}.energy")
+            nb_il = r.u8(f"{f}.il")
+            nb_flags = r.u8(f"{f}.flags")
+            if nb_flags & ~_FLAG_LINK_ACTIVE:
+                raise r.error(f"{f}.flags", f"reserved bits set (0x{nb_flags:02x})")
+            entries.append(
+                NeighbourEntry(nb_id, llt, nb_energy, nb_il, bool(nb_flags & _FLAG_LINK_ACTIVE))
+            )
+        r.done()
+        return cls(
+            node_id=node_id,
+            send_time_s=send_time_s,
+            position=position,
+            velocity=velocity,
+            patch_centre_cell=centre,
+            patch=patch,
+            hop_count=None if hop == HOP_INFINITE else hop,
+            energy_pct=energy,
+            il=il,
+            next_waypoint_cell=next_wp,
+            mask=mask,
+            neighbours=tuple(entries),
+            monitoring_target=bool(flags & _FLAG_TARGET),
+        )
+
+
+def patch_from_array(codes: NDArray[np.integer]) -> tuple[int, ...]:
+    """A 5 x 5 code array (``[dy + 2, dx + 2]``) as the Hello's 25-tuple."""
+    arr = np.asarray(codes)
+    if arr.shape != (5, 5):
+        raise ValueError(f"patch_from_array: shape {arr.shape} != (5, 5)")
+    return tuple(int(v) for v in arr.ravel())
+
+
+def pack_patch(codes: tuple[int, ...]) -> bytes:
+    """25 six-bit codes, MSB first, into 19 bytes (the last 2 bits zero)."""
+    if len(codes) != PATCH_CELLS:
+        raise WireFormatError(f"{_NAME}.patch: {len(codes)} codes, need {PATCH_CELLS}")
+    acc = 0
+    for k, code in enumerate(codes):  # 25 values: a fixed-size field, not a grid loop
+        try:
+            c = operator.index(code)  # numpy uint8 would overflow the shift below
+        except TypeError:
+            raise WireFormatError(
+                f"{_NAME}.patch: code {code!r} at {k} is not an integer"
+            ) from None
+        if not 0 <= c <= 63:
+            raise WireFormatError(f"{_NAME}.patch: code {c} at {k} out of range 0..63")
+        acc = (acc << 6) | c
+    return (acc << 2).to_bytes(PATCH_BYTES, "big")
+
+
+def unpack_patch(data: bytes) -> tuple[int, ...]:
+    """Inverse of :func:`pack_patch`; raises WireFormatError if the pad bits are set."""
+    acc = int.from_bytes(data, "big")
+    if acc & 0b11:
+        raise WireFormatError(f"{_NAME}.patch: padding bits not zero")
+    acc >>= 2
+    return tuple((acc >> (6 * (PATCH_CELLS - 1 - k))) & 0x3F for k in range(PATCH_CELLS))
+
+
+def _write_cell(w: Writer, cell: Cell | None, field: str) -> None:
+    if cell is None:
+        w.u8(CELL_NONE, f"{field}.ix")
+        w.u8(CELL_NONE, f"{field}.iy")
+        return
+    ix, iy = cell
+    for name, v in (("ix", ix), ("iy", iy)):
+        if not 0 <= v < CELL_NONE:
+            raise WireFormatError(f"{_NAME}.{field}.{name}: {v} out of range 0..254")
+    w.u8(ix, f"{field}.ix")
+    w.u8(iy, f"{field}.iy")
+
+
+def _read_cell(r: Reader, field: str) -> Cell | None:
+    ix = r.u8(f"{field}.ix")
+    iy = r.u8(f"{field}.iy")
+    if ix == CELL_NONE and iy == CELL_NONE:
+        return None
+    if ix == CELL_NONE or iy == CELL_NONE:
+        raise r.error(field, f"({ix}, {iy}) is half none")
+    return (ix, iy)
+
+
+def _write_energy(w: Writer, pct: float, field: str) -> None:
+    v = fixed_point(pct, 100.0, _NAME, field)
+    if not 0 <= v <= 10000:
+        raise WireFormatError(f"{_NAME}.{field}: {pct} % out of range 0..100")
+    w.u16(v, field)
+
+
+def _read_energy(r: Reader, field: str) -> float:
+    v = r.u16(field)
+    if v > 10000:
+        raise r.error(field, f"{v / 100.0} % out of range 0..100")
+    return v / 100.0

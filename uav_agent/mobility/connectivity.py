@@ -1,0 +1,116 @@
+"""Connectivity terms of BS-CAP: weighted degree, the alpha weight and BS-connectivity.
+
+All distances are metres; ``radio_range_m`` is R. "Within R" means ``d <= R`` throughout,
+the unit-disk model's closed disk.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uav_agent.mobility.grid import Vec2
+from uav_agent.mobility.records import NeighbourView, OracleView
+
+
+def _points(points: Sequence[Vec2]) -> NDArray[np.float64]:
+    return np.asarray(points, dtype=np.float64).reshape(-1, 2)
+
+
+def _distances(a: Sequence[Vec2], b: Sequence[Vec2]) -> NDArray[np.float64]:
+    """Pairwise distances, shape ``(len(a), len(b))``."""
+    pa, pb = _points(a), _points(b)
+    diff = pa[:, None, :] - pb[None, :, :]
+    return np.asarray(np.hypot(diff[..., 0], diff[..., 1]), dtype=np.float64)
+
+
+def link_weight(
+    d: NDArray[np.float64] | float, radio_range_m: float, full_fraction: float = 0.6
+) -> NDArray[np.float64]:
+    """w(d): 1 for d <= f R, falling linearly to 0 at R, 0 beyond (f = ``full_fraction``).
+
+    With f = 0.6 the ramp is BS-CAP's 2.5 (1 - d / R).
+    """
+    d_arr = np.asarray(d, dtype=np.float64)
+    ramp = (1.0 - d_arr / radio_range_m) / (1.0 - full_fraction)
+    full = d_arr <= full_fraction * radio_range_m
+    return np.where(full, 1.0, np.where(d_arr <= radio_range_m, ramp, 0.0))
+
+
+def weighted_degree(
+    candidates: Sequence[Vec2],
+    planned: Sequence[Vec2],
+    radio_range_m: float,
+    full_fraction: float = 0.6,
+) -> NDArray[np.float64]:
+    """deg at each candidate: sum over neighbours of w(distance to their planned point)."""
+    if len(planned) == 0:
+        return np.zeros(len(candidates), dtype=np.float64)
+    w = link_weight(_distances(candidates, planned), radio_range_m, full_fraction)
+    return np.asarray(w.sum(axis=1), dtype=np.float64)
+
+
+def alpha_weight(deg: float, beta: float) -> float:
+    """alpha(deg): deg/beta up to beta, 1 up to 3, falling to 1/3 at 5, 1/3 beyond.
+
+    The branches are tested in order, so with beta >= 3 the ramp runs up to beta.
+    """
+    if beta <= 0:
+        raise ValueError("alpha_weight: beta must be positive")
+    if deg <= beta:
+        return deg / beta
+    if deg <= 3.0:
+        return 1.0
+    if deg <= 5.0:
+        return 1.0 - (deg - 3.0) / 3.0
+    return 1.0 / 3.0
+
+
+def local_bs_connected(
+    candidates: Sequence[Vec2],
+    neighbours: Sequence[NeighbourView],
+    bs_position: Vec2,
+    radio_range_m: float,
+) -> NDArray[np.bool_]:
+    """Local rule: within R of the BS, or of the planned point of a neighbour with a route.
+
+    "Planned point" is the neighbour's announced next waypoint (its position if it
+    announces none); "with a route" means a finite announced hop count.
+    """
+    near_bs = _distances(candidates, [bs_position])[:, 0] <= radio_range_m
+    routed = [nb.planned_position for nb in neighbours if nb.hop_count is not None]
+    if not routed:
+        return near_bs
+    near_routed = np.any(_distances(candidates, routed) <= radio_range_m, axis=1)
+    return np.asarray(near_bs | near_routed, dtype=np.bool_)
+
+
+def oracle_bs_connected(
+    candidates: Sequence[Vec2],
+    own_id: int,
+    oracle: OracleView,
+    bs_position: Vec2,
+    radio_range_m: float,
+) -> NDArray[np.bool_]:
+    """ORACLE rule (global knowledge, as in the BS-CAP authors' code; for comparison only).
+
+    Builds the unit-disk graph over the BS and every other UAV's next waypoint, finds the
+    BS's connected component, and calls a candidate connected if it lies within R of any
+    member of that component (the BS included).
+    """
+    others = [p for node, p in sorted(oracle.next_waypoints.items()) if node != own_id]
+    nodes = [bs_position, *others]
+    adj = _distances(nodes, nodes) <= radio_range_m
+    reached = np.zeros(len(nodes), dtype=np.bool_)
+    reached[0] = True
+    frontier = reached.copy()
+    while frontier.any():  # BFS by levels: at most len(nodes) vectorised steps
+        new = adj[frontier].any(axis=0) & ~reached
+        reached |= new
+        frontier = new
+    component = [p for p, r in zip(nodes, reached, strict=True) if r]
+    return np.asarray(
+        np.any(_distances(candidates, component) <= radio_range_m, axis=1), dtype=np.bool_
+    )

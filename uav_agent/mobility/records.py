@@ -1,0 +1,179 @@
+"""Plain inputs and outputs of the mobility models.
+
+Everything here is a frozen value: the agent core builds an :class:`OwnState` and a list of
+:class:`NeighbourView` from its autopilot telemetry and neighbour table, calls a model, and
+gets a :class:`Decision` back (the waypoint to fly to plus a record for the log).
+Units: metres, seconds, m/s, radians. Headings are compass headings: clockwise from north.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from enum import StrEnum
+
+from uav_agent.mobility.grid import Cell, Vec2
+
+
+@dataclass(frozen=True, slots=True)
+class OwnState:
+    """The deciding UAV's own state.
+
+    Attributes:
+        node_id: this node's id.
+        position: current ``(e, n)``, metres.
+        heading_rad: compass heading of the velocity, radians clockwise from north.
+        speed_mps: ground speed, m/s.
+        waypoint: the waypoint currently flown to, or None at start (nothing chosen yet).
+    """
+
+    node_id: int
+    position: Vec2
+    heading_rad: float
+    speed_mps: float
+    waypoint: Vec2 | None = None
+
+    @property
+    def velocity(self) -> Vec2:
+        """Velocity ``(ve, vn)`` in m/s from heading and speed."""
+        return (
+            self.speed_mps * math.sin(self.heading_rad),
+            self.speed_mps * math.cos(self.heading_rad),
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class NeighbourView:
+    """What a UAV knows of one neighbour, from that neighbour's last Hello.
+
+    Attributes:
+        node_id: the neighbour's id.
+        position: its ``(e, n)`` at ``fix_time_s``, metres.
+        velocity: its ``(ve, vn)``, m/s.
+        fix_time_s: when ``position`` was valid (the Hello's reception time), seconds.
+        next_waypoint: centre of its announced next-waypoint cell, or None (e.g. the BS);
+            models then use its position.
+        hop_count: its announced hop count to the BS (BS = 0), or None when it has no route.
+    """
+
+    node_id: int
+    position: Vec2
+    velocity: Vec2
+    fix_time_s: float
+    next_waypoint: Vec2 | None
+    hop_count: int | None
+
+    def predicted_position(self, t: float) -> Vec2:
+        """Dead-reckoned position at time ``t`` (straight line at constant velocity)."""
+        dt = t - self.fix_time_s
+        return (self.position[0] + self.velocity[0] * dt, self.position[1] + self.velocity[1] * dt)
+
+    @property
+    def planned_position(self) -> Vec2:
+        """Announced next waypoint, else current position (what degree is measured from)."""
+        return self.next_waypoint if self.next_waypoint is not None else self.position
+
+
+@dataclass(frozen=True, slots=True)
+class OracleView:
+    """Global knowledge for the *oracle* BS-connectivity rule only (not available in flight).
+
+    Attributes:
+        next_waypoints: every UAV's current next waypoint by node id (the deciding UAV's own
+            entry, if present, is ignored). The BS comes from the model's parameters.
+    """
+
+    next_waypoints: Mapping[int, Vec2]
+
+
+class Reason(StrEnum):
+    """Why a waypoint was chosen (logged with every decision)."""
+
+    KEEP = "keep"
+    """Still flying to the current waypoint."""
+    START = "start"
+    """No waypoint yet: least-pheromone of all eight directions."""
+    EDGE = "edge"
+    """Within the edge margin and heading out: least-pheromone of all eight directions."""
+    NO_FORWARD_CANDIDATE = "no-forward-candidate"
+    """All five forward candidates are off the map: least-pheromone of all eight."""
+    BEST_CONNECTED = "best-connected"
+    """Best score among the BS-connected candidates."""
+    STEER_TO_ROUTE = "steer-to-route"
+    """No candidate is BS-connected: the candidate nearest the lowest-hop neighbour."""
+    NO_ROUTE_BEST = "no-route-best"
+    """No route to the BS at all: best score, connectivity ignored."""
+    STEER_TO_BS = "steer-to-bs"
+    """No route at all and ``return_to_bs_without_route``: the candidate nearest the BS."""
+    AVOID_COLLISION = "avoid-collision"
+    """A neighbour is predicted too close: a short waypoint away from it."""
+    POTENTIAL_FIELD = "potential-field"
+    """ConCov: along the sum of repulsion and attraction."""
+    HOLD_HEADING = "hold-heading"
+    """ConCov: no force acts, carry on along the current heading."""
+    RANDOM = "random"
+    """Random-waypoint baseline: a new uniformly random cell."""
+
+
+@dataclass(frozen=True, slots=True)
+class CandidateScore:
+    """One scored candidate waypoint (for the decision log).
+
+    Attributes:
+        sector: compass sector 0..7 (0 = north, clockwise, 45 degrees each).
+        cell: the candidate cell ``(ix, iy)`` (may be off the map).
+        point: its centre, metres.
+        in_map: whether the cell is on the map (off-map candidates are never chosen).
+        pheromone: kernel-smoothed pheromone in ``[0, 1]`` (1 off the map).
+        degree: weighted degree at the candidate (0 where not computed).
+        alpha: connectivity weight (0 where not computed).
+        score: ``alpha * (1 - pheromone)``, or ``1 - pheromone`` for the eight-direction rule.
+        bs_connected: whether the candidate meets the BS-connectivity rule.
+    """
+
+    sector: int
+    cell: Cell
+    point: Vec2
+    in_map: bool
+    pheromone: float
+    degree: float = 0.0
+    alpha: float = 0.0
+    score: float = 0.0
+    bs_connected: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """A model's answer: where to fly, and why.
+
+    Attributes:
+        waypoint: the waypoint to fly to, ``(e, n)`` metres.
+        reason: why it was chosen.
+        candidates: the candidates considered (empty when none were scored).
+        chosen: index of the chosen candidate in ``candidates``, if one was chosen.
+        avoided_node: id of the neighbour being avoided (``AVOID_COLLISION`` only).
+    """
+
+    waypoint: Vec2
+    reason: Reason
+    candidates: tuple[CandidateScore, ...] = ()
+    chosen: int | None = None
+    avoided_node: int | None = None
+
+
+def waypoint_reached(own: OwnState, waypoint: Vec2, acceptance_m: float, pass_m: float) -> bool:
+    """Whether the UAV is done with ``waypoint``: within ``acceptance_m`` of it, or within
+    ``pass_m`` of it with the waypoint behind (the plane flew past it).
+
+    The second rule exists because a fixed wing at its bank limit cannot always pass within
+    50 m of a waypoint two cells away at +-90 degrees (at 40 m/s and 45 degrees of bank the
+    turn radius is 163 m); without it the UAV would circle such a waypoint forever.
+    """
+    de = waypoint[0] - own.position[0]
+    dn = waypoint[1] - own.position[1]
+    d = math.hypot(de, dn)
+    if d <= acceptance_m:
+        return True
+    ve, vn = own.velocity
+    return d <= pass_m and de * ve + dn * vn < 0.0
