@@ -73,8 +73,9 @@ run:
   metrics_start_s: 1000.0  # [s] >= 0
   # End of the metrics window; at most duration_s.
   metrics_end_s: 3000.0  # [s] > 0
-  # Time step of the fixed-wing point-mass integration.
-  physics_dt_s: 0.05  # [s] in (0, 1]
+  # Time step of the fixed-wing point-mass integration (L1 guidance holds a loiter to 1 cm at
+  # 0.2 s and 40 m/s).
+  physics_dt_s: 0.2  # [s] in (0, 1]
   # Seed of the run; every random stream derives from it.
   seed: 1  # [-] >= 0
   # Runs per point for a batch: seeds seed .. seed + repetitions - 1 (paper: 30).
@@ -109,6 +110,11 @@ mobility:
   candidate_turns_deg: [-90.0, -45.0, 0.0, 45.0, 90.0]  # [deg] each in [-180, 180]
   # A new waypoint is chosen within this distance of the current one.
   acceptance_radius_m: 50.0  # [m] > 0
+  # How often the agent asks its mobility model where to fly.
+  control_period_s: 1.0  # [s] in (0, 10]
+  # A go-to commands the autopilot's guided target this far beyond the waypoint, so that an
+  # ArduPlane (which circles a guided target) flies through the waypoint.
+  aim_beyond_m: 500.0  # [m] >= 0
   # A waypoint left behind within this distance also counts as reached (a fixed wing at its bank
   # limit cannot always pass within the acceptance radius).
   pass_radius_m: 250.0  # [m] > 0
@@ -154,6 +160,9 @@ hello:
   expiry_grace_s: 0.2  # [s] >= 0
   # Largest hop count to the BS a Hello announces (4-bit field); more = none.
   max_hop_count: 15  # [hops] >= 1
+  # A route to the BS lapses when no newer BS sequence number arrived for this many Hello
+  # periods (plus the jitter). 3 flaps on chains deeper than 4 hops.
+  route_timeout_periods: 4  # [-] >= 1
 
 # Route discovery, route cost, pipe maintenance and topology control (paper eqs. 1-4).
 routing:

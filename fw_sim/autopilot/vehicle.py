@@ -478,6 +478,6 @@ class SimVehicle:
         elif name == "NAVL1_DAMPING":
             fleet.l1_damping[i] = value
         elif name == "SIM_FAIL_TIME":
-            fleet.fail_time[i] = value if value > 0 else math.inf
+            fleet.set_fail_time(i, value if value > 0 else math.inf)
         elif name == "WP_LOITER_RAD" and self.mode in (PlaneMode.LOITER, PlaneMode.CIRCLE):
             self._enter_mode(fleet.time)

@@ -74,6 +74,7 @@ class Fleet:
         self.flying = np.zeros(n, dtype=np.bool_)
         self.alive = np.ones(n, dtype=np.bool_)
         self.fail_time = np.full(n, np.inf)
+        self._next_fail = -math.inf  # recomputed at the first step
         self.battery = np.full(n, 100.0)
         self.drain = np.zeros(n)  # percent per second at the last step
         # Guidance: law, segment A -> B or circle centre B, radius and direction.
@@ -120,6 +121,11 @@ class Fleet:
         self.direction[i] = 1.0 if clockwise else -1.0
         self._refresh_target(i)
 
+    def set_fail_time(self, i: int, t: float) -> None:
+        """Plane i dies at simulated time ``t`` (inf: never)."""
+        self.fail_time[i] = t
+        self._next_fail = -math.inf
+
     def _refresh_target(self, i: int) -> None:
         self.dist_to_target[i] = math.hypot(self.be[i] - self.east[i], self.bn[i] - self.north[i])
         self.passed_target[i] = False
@@ -139,98 +145,127 @@ class Fleet:
         dt = self.dt
         self.steps += 1
         now = self.steps * self.dt
-        newly_failed = self.alive & (now >= self.fail_time)
-        self.alive &= ~newly_failed
+        if self._any_fail_due(now):
+            self.alive &= now < self.fail_time
         moving = self.flying & self.alive
+        all_moving = bool(moving.all())
 
-        ve = self.speed * np.sin(self.heading)
-        vn = self.speed * np.cos(self.heading)
-        lat_track, xt_track = guidance.track(
-            self.east,
-            self.north,
-            ve,
-            vn,
-            self.ae,
-            self.an,
-            self.be,
-            self.bn,
-            self.l1_period,
-            self.l1_damping,
-        )
-        lat_loiter, xt_loiter = guidance.loiter(
-            self.east,
-            self.north,
-            ve,
-            vn,
-            self.be,
-            self.bn,
-            self.radius,
-            self.direction,
-            self.l1_period,
-            self.l1_damping,
-        )
+        heading = self.heading
+        speed = self.speed
+        sin_h = np.sin(heading)
+        cos_h = np.cos(heading)
+        ve = speed * sin_h
+        vn = speed * cos_h
         law = self.law
-        lat = np.where(
-            law == Guidance.TRACK, lat_track, np.where(law == Guidance.LOITER, lat_loiter, 0.0)
-        )
-        self.lat_acc = np.where(moving, lat, 0.0)
-        self.xtrack_error = np.where(
-            law == Guidance.TRACK, xt_track, np.where(law == Guidance.LOITER, xt_loiter, 0.0)
-        )
+        is_track = law == Guidance.TRACK
+        is_loiter = law == Guidance.LOITER
+        lat = np.zeros(self.count)
+        xtrack = np.zeros(self.count)
+        # Evaluate a law only when some plane flies it: most runs use one law throughout.
+        if is_track.any():
+            lat_t, xt_t = guidance.track(
+                self.east,
+                self.north,
+                ve,
+                vn,
+                self.ae,
+                self.an,
+                self.be,
+                self.bn,
+                self.l1_period,
+                self.l1_damping,
+            )
+            lat = np.where(is_track, lat_t, lat)
+            xtrack = np.where(is_track, xt_t, xtrack)
+        if is_loiter.any():
+            lat_l, xt_l = guidance.loiter(
+                self.east,
+                self.north,
+                ve,
+                vn,
+                self.be,
+                self.bn,
+                self.radius,
+                self.direction,
+                self.l1_period,
+                self.l1_damping,
+            )
+            lat = np.where(is_loiter, lat_l, lat)
+            xtrack = np.where(is_loiter, xt_l, xtrack)
+        if not all_moving:
+            lat = np.where(moving, lat, 0.0)
+        self.lat_acc = lat
+        self.xtrack_error = xtrack
 
         # Coordinated turn: the bank follows the demand within the roll rate and bank limits.
-        bank_cmd = np.clip(
-            np.arctan(self.lat_acc / STANDARD_GRAVITY), -self.max_bank, self.max_bank
-        )
+        max_bank = self.max_bank
+        bank_cmd = np.clip(np.arctan(lat * (1.0 / STANDARD_GRAVITY)), -max_bank, max_bank)
         max_roll = math.radians(self.airframe.roll_rate_deg_s) * dt
-        bank = self.bank + np.clip(bank_cmd - self.bank, -max_roll, max_roll)
-        bank = np.clip(bank, -self.max_bank, self.max_bank)
-        self.bank = np.where(moving, bank, 0.0)
-
+        bank = np.clip(
+            self.bank + np.clip(bank_cmd - self.bank, -max_roll, max_roll), -max_bank, max_bank
+        )
         accel = self.airframe.speed_accel * dt
-        speed = self.speed + np.clip(self.speed_target - self.speed, -accel, accel)
-        self.speed = np.where(moving, speed, np.where(self.flying, self.speed, 0.0))
-        safe_speed = np.maximum(self.speed, 0.1)
-        yaw_rate = STANDARD_GRAVITY * np.tan(self.bank) / safe_speed
-        self.yaw_rate = np.where(moving, yaw_rate, 0.0)
+        new_speed = speed + np.clip(self.speed_target - speed, -accel, accel)
+        if not all_moving:
+            bank = np.where(moving, bank, 0.0)
+            new_speed = np.where(moving, new_speed, np.where(self.flying, speed, 0.0))
+        self.bank = bank
+        self.speed = new_speed
+        tan_bank = np.tan(bank)
+        yaw_rate = STANDARD_GRAVITY * tan_bank / np.maximum(new_speed, 0.1)
+        if not all_moving:
+            yaw_rate = np.where(moving, yaw_rate, 0.0)
+        self.yaw_rate = yaw_rate
 
-        mid = self.heading + 0.5 * self.yaw_rate * dt
-        step_len = np.where(moving, self.speed * dt, 0.0)
+        mid = heading + (0.5 * dt) * yaw_rate
+        step_len = new_speed * dt
+        if not all_moving:
+            step_len = np.where(moving, step_len, 0.0)
         self.east = self.east + step_len * np.sin(mid)
         self.north = self.north + step_len * np.cos(mid)
-        self.heading = np.mod(self.heading + self.yaw_rate * dt, 2.0 * np.pi)
+        self.heading = np.mod(heading + yaw_rate * dt, 2.0 * np.pi)
         self.distance_flown += step_len
 
-        climb = np.clip(
-            self.alt_target - self.alt,
-            -self.airframe.climb_rate * dt,
-            self.airframe.climb_rate * dt,
-        )
-        self.climb = np.where(moving, climb / dt, 0.0)
-        self.alt = self.alt + np.where(moving, climb, 0.0)
+        climb_max = self.airframe.climb_rate * dt
+        climb = np.clip(self.alt_target - self.alt, -climb_max, climb_max)
+        if not all_moving:
+            climb = np.where(moving, climb, 0.0)
+        self.climb = climb * (1.0 / dt)
+        self.alt = self.alt + climb
 
         # Loiter progress counts only the angle flown in the circle's own direction.
-        self.loiter_angle += np.where(
-            moving & (law == Guidance.LOITER),
-            np.maximum(self.yaw_rate * self.direction, 0.0) * dt,
-            0.0,
-        )
+        if is_loiter.any():
+            turned = np.maximum(yaw_rate * self.direction, 0.0) * dt
+            self.loiter_angle += np.where(is_loiter & moving, turned, 0.0)
         de = self.be - self.east
         dn = self.bn - self.north
         self.dist_to_target = np.hypot(de, dn)
         # Past the line through B perpendicular to A -> B (ArduPilot's finish line).
-        abe = self.be - self.ae
-        abn = self.bn - self.an
-        self.passed_target = (law == Guidance.TRACK) & ((-de) * abe + (-dn) * abn >= 0.0)
+        if is_track.any():
+            self.passed_target = is_track & (
+                (-de) * (self.be - self.ae) + (-dn) * (self.bn - self.an) >= 0.0
+            )
+        else:
+            self.passed_target = np.zeros(self.count, dtype=np.bool_)
 
         bp = self.battery_params
-        load = 1.0 / np.cos(self.bank) - 1.0
-        drain = np.where(
-            moving, bp.idle_rate + bp.speed_rate * self.speed + bp.bank_rate * load, bp.idle_rate
-        )
-        self.drain = np.where(self.alive, drain, 0.0)
-        self.battery = np.maximum(self.battery - self.drain * dt, 0.0)
-        self.alive &= self.battery > 0.0
+        # 1/cos(bank) - 1 from tan(bank): sqrt(1 + tan^2) - 1, without another trig call.
+        load = np.sqrt(1.0 + tan_bank * tan_bank) - 1.0
+        drain = bp.idle_rate + bp.speed_rate * new_speed + bp.bank_rate * load
+        if not all_moving:
+            drain = np.where(moving, drain, np.where(self.alive, bp.idle_rate, 0.0))
+        self.drain = drain
+        self.battery = np.maximum(self.battery - drain * dt, 0.0)
+        if (self.battery <= 0.0).any():
+            self.alive &= self.battery > 0.0
+
+    def _any_fail_due(self, now: float) -> bool:
+        # The earliest pending failure is cached so the common case costs one comparison.
+        if now < self._next_fail:
+            return False
+        pending = self.fail_time[self.alive & (self.fail_time > now)]
+        self._next_fail = float(pending.min()) if pending.size else math.inf
+        return True
 
     # --- read-outs ----------------------------------------------------------------------------
 

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import math
+import random
 import socket
+import subprocess
+import sys
 import time
 
 import pytest
@@ -324,8 +327,6 @@ def test_garbage_is_counted_and_the_vehicle_keeps_answering(sim_factory: SimFact
     rs = sim_factory()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        import random
-
         rng = random.Random(7)
         for _ in range(200):
             blob = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300)))
@@ -345,18 +346,50 @@ def test_garbage_is_counted_and_the_vehicle_keeps_answering(sim_factory: SimFact
     assert not rs.sim.vehicles[0].armed  # the corrupted arm command was not obeyed
 
 
-def test_fifty_vehicles_in_one_process_all_answer(sim_factory: SimFactory) -> None:
-    rs = sim_factory(count=50, airborne=PlaneMode.LOITER)
-    answered = set()
-    for k in range(50):
-        with rs.client(k) as gcs:
-            hb = gcs.connect(timeout=10.0)
-            assert hb.type == M.MAV_TYPE_FIXED_WING
-            gcs.mav.param_request_read_send(gcs.target_system, 1, b"SYSID_THISMAV", -1)
-            m = gcs.recv("PARAM_VALUE", 3.0)
-            assert m is not None
-            answered.add(int(m.param_value))
-    assert answered == set(range(1, 51))
+def _fw_sim_process(count: int, extra: list[str]) -> tuple[subprocess.Popen[str], int]:
+    """fw-sim as a real subprocess on a free block of ports (retrying on a clash)."""
+    rng = random.Random()
+    for _ in range(20):
+        base = rng.randrange(20000, 60000 - 10 * count)
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "fw_sim.cli",
+                "--count",
+                str(count),
+                "--base-port",
+                str(base),
+                *extra,
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            proc.wait(timeout=1.5)
+        except subprocess.TimeoutExpired:
+            return proc, base  # still running: the ports were free
+    raise RuntimeError("no free block of UDP ports found")
+
+
+def test_fifty_vehicles_in_one_process_all_answer() -> None:
+    proc, base = _fw_sim_process(50, ["--airborne", "LOITER", "--duration", "600"])
+    try:
+        answered = set()
+        for k in range(50):
+            with GcsClient(f"udpout:127.0.0.1:{base + 10 * k}") as gcs:
+                hb = gcs.connect(timeout=15.0)
+                assert hb.type == M.MAV_TYPE_FIXED_WING
+                gcs.mav.param_request_read_send(gcs.target_system, 1, b"SYSID_THISMAV", -1)
+                m = gcs.recv("PARAM_VALUE", 5.0)
+                assert m is not None
+                answered.add(int(m.param_value))
+        assert answered == set(range(1, 51))
+        assert proc.poll() is None  # still serving
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
 
 
 def test_generic_flavour_follows_the_spec(sim_factory: SimFactory) -> None:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -42,10 +44,11 @@ FULL = Hello(
     next_waypoint_cell=(32, 17),
     mask=MaskAnnouncement((30, 15), MaskOrientation.NORTH_SOUTH),
     neighbours=(NeighbourEntry(12, 45.6, 55.5, 2, True),),
+    bs_seq=16909060,
 )
 # Worked field by field in docs/wire-format.md.
 FULL_HEX = (
-    "5001010039"  # header: magic, version 1, HELLO, body 57 bytes
+    "500101003d"  # header: magic, version 1, HELLO, body 61 bytes
     "0007"  # node id 7
     "0001e240"  # send time 123456 ms
     "000498b2"
@@ -60,6 +63,7 @@ FULL_HEX = (
     "04"  # IL 4
     "03"  # flags: mask, north-south
     "1e0f"  # mask centre (30, 15)
+    "01020304"  # BS sequence number 16909060
     "01"  # one neighbour entry
     "000c"
     "01c8"
@@ -80,7 +84,7 @@ MINIMAL = Hello(
     il=0,
 )
 MINIMAL_HEX = (
-    "5001010031"
+    "5001010035"
     "0001"
     "00000000"
     "00000000"
@@ -93,6 +97,7 @@ MINIMAL_HEX = (
     "00"
     "00"
     "ffff"  # no mask
+    "00000000"  # no BS sequence number known
     "00"
 )
 
@@ -104,11 +109,17 @@ def test_pinned_vectors() -> None:
     assert Hello.decode(bytes.fromhex(MINIMAL_HEX)) == MINIMAL
 
 
+def test_docs_quote_the_pinned_vectors() -> None:
+    doc = (Path(__file__).parents[2] / "docs" / "wire-format.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"^```\n([0-9a-f]+)\n```$", doc, flags=re.MULTILINE)
+    assert blocks == [MINIMAL_HEX, FULL_HEX]
+
+
 def test_exact_sizes() -> None:
-    assert len(MINIMAL.encode()) == 54 == Hello.size_for(0) == MINIMAL.encoded_size
-    assert len(FULL.encode()) == 62 == Hello.size_for(1)
+    assert len(MINIMAL.encode()) == 58 == Hello.size_for(0) == MINIMAL.encoded_size
+    assert len(FULL.encode()) == 66 == Hello.size_for(1)
     many = replace(FULL, neighbours=FULL.neighbours * 10)
-    assert len(many.encode()) == 54 + 8 * 10 == many.encoded_size
+    assert len(many.encode()) == 58 + 8 * 10 == many.encoded_size
 
 
 def test_round_trip_east_west_mask_and_inactive_link() -> None:
@@ -143,7 +154,7 @@ def test_patch_from_pheromone_map() -> None:
 
 def test_peek_type_and_header() -> None:
     assert peek_type(FULL.encode()) == PacketType.HELLO
-    assert PacketHeader.decode(FULL.encode()).body_length == 57
+    assert PacketHeader.decode(FULL.encode()).body_length == 61
     assert HEADER_SIZE == 5
 
 
@@ -178,7 +189,7 @@ B = HEADER_SIZE  # body offsets below are relative to the body
         (corrupt(MINIMAL_HEX, B + 46, 0x00, 0x00), "Hello.mask_cell"),  # cell, no flag
         (corrupt(MINIMAL_HEX, B + 45, 0x02), "Hello.mask_cell"),  # orientation, no flag
         (corrupt(MINIMAL_HEX, B + 46, 0x00), "Hello.mask_cell"),  # (0, 255): half none
-        (corrupt(FULL_HEX, B + 56, 0x02), "Hello.neighbours[0].flags"),
+        (corrupt(FULL_HEX, B + 60, 0x02), "Hello.neighbours[0].flags"),
     ],
 )
 def test_bad_bytes_raise_wire_format_error_naming_field(data: bytes, field: str) -> None:
@@ -194,6 +205,21 @@ def test_truncated_body_with_consistent_header_names_field() -> None:
     data = PacketHeader(PacketType.HELLO, len(body)).encode() + body
     with pytest.raises(WireFormatError, match=r"^Hello\.position_n: truncated"):
         Hello.decode(data)
+
+
+def test_body_ending_inside_bs_seq_names_it() -> None:
+    body = bytes.fromhex(MINIMAL_HEX)[B : B + 50]  # bs_seq occupies body bytes 48..51
+    data = PacketHeader(PacketType.HELLO, len(body)).encode() + body
+    with pytest.raises(WireFormatError, match=r"^Hello\.bs_seq: truncated"):
+        Hello.decode(data)
+
+
+def test_bs_seq_sits_before_the_neighbour_count() -> None:
+    data = bytearray(replace(MINIMAL, bs_seq=0xFFFFFFFE).encode())
+    assert data[B + 48 : B + 53].hex() == "fffffffe00"
+    data[B + 52] = 1  # the count byte, now at body offset 52
+    with pytest.raises(WireFormatError, match=r"^Hello\.neighbours\[0\]\.node_id: truncated"):
+        Hello.decode(bytes(data))
 
 
 def test_neighbour_count_beyond_body_is_truncation() -> None:
@@ -219,6 +245,9 @@ def test_neighbour_count_beyond_body_is_truncation() -> None:
         ({"energy_pct": 100.5}, "Hello.energy"),
         ({"send_time_s": -1.0}, "Hello.send_time"),
         ({"il": 2.5}, "Hello.il"),
+        ({"bs_seq": 2**32}, "Hello.bs_seq"),
+        ({"bs_seq": -1}, "Hello.bs_seq"),
+        ({"bs_seq": 1.0}, "Hello.bs_seq"),
     ],
 )
 def test_unencodable_values_raise_wire_format_error(change: dict[str, Any], field: str) -> None:
@@ -253,7 +282,7 @@ def test_fuzz_bodies_behind_a_valid_header(body: bytes) -> None:
 
 
 @settings(max_examples=1000, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 61), st.integers(0, 255)), min_size=1, max_size=4))
+@given(st.lists(st.tuples(st.integers(0, 65), st.integers(0, 255)), min_size=1, max_size=4))
 def test_fuzz_mutations_of_a_valid_packet(edits: list[tuple[int, int]]) -> None:
     data = bytearray.fromhex(FULL_HEX)
     for offset, value in edits:
@@ -284,6 +313,7 @@ hellos = st.builds(
     next_waypoint_cell=st.none() | cells,
     mask=st.none() | st.builds(MaskAnnouncement, cells, st.sampled_from(MaskOrientation)),
     neighbours=st.lists(entries, max_size=5).map(tuple),
+    bs_seq=st.integers(0, 0xFFFFFFFF),
 )
 
 

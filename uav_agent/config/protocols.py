@@ -79,6 +79,19 @@ class MobilityConfig:
     acceptance_radius_m: Annotated[
         float, Param("m", "A new waypoint is chosen within this distance of the current one.", gt=0)
     ] = 50.0
+    control_period_s: Annotated[
+        float,
+        Param("s", "How often the agent asks its mobility model where to fly.", gt=0, le=10),
+    ] = 1.0
+    aim_beyond_m: Annotated[
+        float,
+        Param(
+            "m",
+            "A go-to commands the autopilot's guided target this far beyond the waypoint, so "
+            "that an ArduPlane (which circles a guided target) flies through the waypoint.",
+            ge=0,
+        ),
+    ] = 500.0
     pass_radius_m: Annotated[
         float,
         Param(
@@ -181,6 +194,15 @@ class HelloConfig:
             ge=1,
         ),
     ] = 15
+    route_timeout_periods: Annotated[
+        int,
+        Param(
+            "1",
+            "A route to the BS lapses when no newer BS sequence number arrived for this many "
+            "Hello periods (plus the jitter). 3 flaps on chains deeper than 4 hops.",
+            ge=1,
+        ),
+    ] = 4
 
     @property
     def neighbor_timeout_s(self) -> float:

@@ -21,11 +21,16 @@ Wire layout (version 1), after the common 5-byte header (see
                                    (monitoring the target in the next-waypoint
                                    cell), bits 3-7 zero
      46    2 mask centre cell      u8 ix, u8 iy; (255, 255) iff no mask
-     48    1 neighbour count n     u8
-     49   8n neighbour entries     each: u16 id, u16 LLT (0.1 s), u16 En (0.01 %),
+     48    4 BS sequence number    u32, freshest BS Hello number known; 0 = none
+     52    1 neighbour count n     u8
+     53   8n neighbour entries     each: u16 id, u16 LLT (0.1 s), u16 En (0.01 %),
                                    u8 IL, u8 flags (bit 0 link active, bits 1-7 zero)
 
-    body = 49 + 8 n bytes; packet = 54 + 8 n bytes.
+    body = 53 + 8 n bytes; packet = 58 + 8 n bytes.
+
+The BS numbers its Hellos 1, 2, 3, ...; every other node announces the highest number it
+has heard (DSDV-style destination sequence numbers, which let a receiver tell a live route
+to the BS from a stale one; see :mod:`uav_agent.mesh.neighbours`).
 
 The patch holds the 5 x 5 cells around the patch centre in row-major order, southernmost
 row first, west to east within a row (the ``[iy, ix]`` convention): code ``k`` at index
@@ -61,7 +66,7 @@ CELL_NONE = 255
 """Wire value of both cell bytes when there is no cell."""
 PATCH_CELLS = 25
 PATCH_BYTES = 19  # ceil(25 * 6 / 8)
-FIXED_BODY_SIZE = 49
+FIXED_BODY_SIZE = 53
 NEIGHBOUR_ENTRY_SIZE = 8
 
 _FLAG_MASK = 0x01
@@ -117,6 +122,8 @@ class Hello:
         neighbours: the per-neighbour list (empty unless next to an active route).
         monitoring_target: the sender is a target UAV circling the target that lies in its
             ``next_waypoint_cell`` (so that others leave that target to it).
+        bs_seq: the freshest BS sequence number the sender knows (the BS: the number of
+            this Hello, counting from 1), or 0 when it knows none; 0..2**32 - 1.
     """
 
     node_id: int
@@ -132,6 +139,7 @@ class Hello:
     mask: MaskAnnouncement | None = None
     neighbours: tuple[NeighbourEntry, ...] = ()
     monitoring_target: bool = False
+    bs_seq: int = 0
 
     @staticmethod
     def size_for(n_neighbours: int) -> int:
@@ -176,6 +184,7 @@ class Hello:
                 flags |= _FLAG_MASK_NORTH_SOUTH
         w.u8(flags, "flags")
         _write_cell(w, None if self.mask is None else self.mask.centre_cell, "mask_cell")
+        w.u32(self.bs_seq, "bs_seq")
         w.u8(len(self.neighbours), "neighbour_count")
         for k, nb in enumerate(self.neighbours):
             f = f"neighbours[{k}]"
@@ -220,6 +229,7 @@ class Hello:
             mask = MaskAnnouncement(mask_cell, orientation)
         elif mask_cell is not None or flags & _FLAG_MASK_NORTH_SOUTH:
             raise r.error("mask_cell", "mask fields set without the mask flag")
+        bs_seq = r.u32("bs_seq")
         count = r.u8("neighbour_count")
         entries = []
         for k in range(count):
@@ -249,6 +259,7 @@ class Hello:
             mask=mask,
             neighbours=tuple(entries),
             monitoring_target=bool(flags & _FLAG_TARGET),
+            bs_seq=bs_seq,
         )
 
 

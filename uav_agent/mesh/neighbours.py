@@ -6,10 +6,27 @@ while ``now < heard_at + expiry_s`` and removed by :meth:`NeighbourTable.handle_
 ``now >= heard_at + expiry_s``. Queries take ``now`` and only ever see live entries, so a
 late ``handle_timer`` call cannot make a dead neighbour visible.
 
-Hop count to the BS is a distance vector: the BS announces 0; any other node announces
-``1 + min`` of its live neighbours' announced hop counts, or no route when none has one.
-Counts above ``max_hop_count`` (15, the paper's 4-bit field) are treated as no route, which
-bounds count-to-infinity after a partition to about ``max_hop_count`` Hello periods.
+Hop count to the BS is a distance vector over Hellos with DSDV-style destination sequence
+numbers (the BS is the only destination). The BS announces hop count 0 and numbers its
+Hellos 1, 2, 3, ... (``Hello.bs_seq``); every other node announces the highest number it
+has heard from any neighbour (``best_seq``, see :meth:`NeighbourTable.bs_seq`). A node has
+a route only while the numbers keep coming:
+
+* ``best_seq`` must have increased less than ``route_timeout_s`` ago (live while
+  ``now < raised_at + route_timeout_s``, the same convention as neighbour expiry);
+* the hop count is then ``1 + min`` of the announced hop counts of the live neighbours
+  that announce a finite count and a number ``>= best_seq - 1`` (one behind still counts,
+  so a route does not flap while the newest number spreads); with none, no route.
+
+Without the numbers, a cluster cut off from the BS would keep feeding on its members' old
+hop counts and count to infinity (to ``max_hop_count``, about 15 Hello periods). With them,
+a node that stops hearing new numbers drops its route ``route_timeout_s`` after the last
+one arrived, and a neighbour whose number is two or more behind is not a route at all.
+Counts above ``max_hop_count`` (15, the paper's 4-bit field) still count as no route.
+
+The numbers are a high-water mark and never go back. So a BS that restarts its counter
+during a run is not believed again until its count passes the old one. The BS in this
+project keeps one counter for the whole run.
 """
 
 from __future__ import annotations
@@ -39,6 +56,9 @@ class NeighbourParams:
         expiry_grace_s: extra lifetime beyond ``missed_periods`` periods, seconds. 0 gives
             the spec's 4 s; setting it to ``hello_jitter_s`` stops a neighbour whose two
             next Hellos are both late by the full jitter from flapping.
+        route_timeout_periods: a node keeps its route to the BS for this many Hello periods
+            (plus one jitter) after its freshest BS sequence number last increased; see
+            :attr:`route_timeout_s`.
     """
 
     hello_period_s: float = 2.0
@@ -46,6 +66,7 @@ class NeighbourParams:
     missed_periods: int = 2
     max_hop_count: int = 15
     expiry_grace_s: float = 0.0
+    route_timeout_periods: int = 3
 
     def __post_init__(self) -> None:
         if self.hello_period_s <= 0 or not 0 <= self.hello_jitter_s < self.hello_period_s:
@@ -56,11 +77,30 @@ class NeighbourParams:
             raise ValueError("NeighbourParams: expiry_grace_s must be >= 0")
         if not 1 <= self.max_hop_count <= 254:
             raise ValueError("NeighbourParams: max_hop_count must lie in 1..254")
+        if self.route_timeout_periods < 1:
+            raise ValueError("NeighbourParams: route_timeout_periods must be >= 1")
 
     @property
     def expiry_s(self) -> float:
         """How long an entry lives after its last Hello, seconds."""
         return self.missed_periods * self.hello_period_s + self.expiry_grace_s
+
+    @property
+    def route_timeout_s(self) -> float:
+        """How long a route to the BS lasts after the freshest BS sequence number last
+        increased, seconds: ``route_timeout_periods * hello_period_s + hello_jitter_s``
+        (default 3 x 2 s + 0.2 s = 6.2 s).
+
+        The BS's Hellos are at most one period + jitter apart, and each relay passes the
+        number on with its own next Hello, which can stretch the gap between increases by
+        up to one more interval per hop where Hello phases line up badly. Three periods
+        cover one lost or phase-delayed number near the BS. On a single chain with
+        independent jittered Hellos, 3 periods never dropped a route at hops 1-3, but did
+        drop brief ones from hop 4 on, and at every depth once 5 % of Hellos are lost; 4
+        periods made that rare. Raise ``route_timeout_periods`` if routes flap. The cost is
+        that a cut-off node keeps believing in its route for longer.
+        """
+        return self.route_timeout_periods * self.hello_period_s + self.hello_jitter_s
 
 
 def hello_interval(rng: random.Random | np.random.Generator, params: NeighbourParams) -> float:
@@ -109,7 +149,7 @@ class NeighbourTable:
         params: timing and hop-count parameters.
     """
 
-    __slots__ = ("_records", "is_bs", "own_id", "params")
+    __slots__ = ("_best_seq", "_records", "_seq_raised_at_s", "is_bs", "own_id", "params")
 
     def __init__(
         self, own_id: int, *, is_bs: bool = False, params: NeighbourParams | None = None
@@ -118,12 +158,15 @@ class NeighbourTable:
         self.is_bs = is_bs
         self.params = params if params is not None else NeighbourParams()
         self._records: dict[int, NeighbourRecord] = {}
+        self._best_seq = 0
+        self._seq_raised_at_s: float | None = None
 
     def on_hello(self, hello: Hello, now: float) -> bool:
         """Record a received Hello; True if it made a new neighbour.
 
         A Hello older (by its send time) than the one already held is ignored, so a
-        reordered radio cannot roll a neighbour's state back.
+        reordered radio cannot roll a neighbour's state back. A Hello announcing a BS
+        sequence number above :attr:`best_seq` raises it and restarts the route timeout.
         """
         if hello.node_id == self.own_id:
             return False
@@ -134,6 +177,9 @@ class NeighbourTable:
         self._records[hello.node_id] = NeighbourRecord(
             hello=hello, heard_at_s=now, expires_at_s=now + self.params.expiry_s
         )
+        if hello.bs_seq > self._best_seq:
+            self._best_seq = hello.bs_seq
+            self._seq_raised_at_s = now
         is_new = old is None or old.expires_at_s <= now
         if is_new:
             _log.debug("node %d: neighbour %d up at %.3f", self.own_id, hello.node_id, now)
@@ -166,20 +212,64 @@ class NeighbourTable:
         """Entries held (live or not yet removed by ``handle_timer``)."""
         return len(self._records)
 
+    @property
+    def best_seq(self) -> int:
+        """The highest BS sequence number heard from any neighbour (0: none yet)."""
+        return self._best_seq
+
+    @property
+    def seq_raised_at_s(self) -> float | None:
+        """When :attr:`best_seq` last increased (receiver's clock), or None if never."""
+        return self._seq_raised_at_s
+
+    @property
+    def route_expires_at_s(self) -> float | None:
+        """When the route to the BS lapses unless a newer BS sequence number arrives:
+        ``seq_raised_at_s + route_timeout_s``, or None if no number was ever heard."""
+        if self._seq_raised_at_s is None:
+            return None
+        return self._seq_raised_at_s + self.params.route_timeout_s
+
+    def bs_seq(self, now: float) -> int:
+        """The BS sequence number this node announces in its Hello: :attr:`best_seq`
+        (0 while it has heard none). It is announced with or without a route; receivers
+        only route through a neighbour that also announces a finite hop count.
+
+        ``now`` is taken as in every other query, though the value never lapses (a number
+        once heard is never taken back). The BS's own Hellos carry the BS's counter, kept
+        by :class:`~uav_agent.core.base_station.BaseStation`, not this value.
+        """
+        return self._best_seq
+
+    def route_is_fresh(self, now: float) -> bool:
+        """Whether :attr:`best_seq` increased less than ``route_timeout_s`` before ``now``."""
+        expires = self.route_expires_at_s
+        return expires is not None and now < expires
+
     def best_bs_neighbour(self, now: float) -> NeighbourRecord | None:
-        """The live neighbour with the lowest finite hop count (ties: lowest id), or None."""
+        """The neighbour this node's route to the BS goes through, or None.
+
+        None unless :meth:`route_is_fresh`; otherwise the live neighbour with the lowest
+        hop count (ties: lowest id) among those announcing a finite hop count within
+        ``max_hop_count`` and a BS sequence number ``>= best_seq - 1``.
+        """
+        if not self.route_is_fresh(now):
+            return None
+        oldest_ok = self._best_seq - 1
         routed = [
             r
             for r in self.live(now)
-            if r.hello.hop_count is not None and r.hello.hop_count <= self.params.max_hop_count
+            if r.hello.hop_count is not None
+            and r.hello.hop_count <= self.params.max_hop_count
+            and r.hello.bs_seq >= oldest_ok
         ]
         if not routed:
             return None
         return min(routed, key=lambda r: (r.hello.hop_count, r.node_id))
 
     def hop_count(self, now: float) -> int | None:
-        """This node's hop count to the BS: 0 for the BS, else 1 + the best neighbour's,
-        or None (no route; announced as 255)."""
+        """This node's hop count to the BS: 0 for the BS, else 1 + the hop count of
+        :meth:`best_bs_neighbour`, or None (no route; announced as 255)."""
         if self.is_bs:
             return 0
         best = self.best_bs_neighbour(now)

@@ -51,13 +51,14 @@ def dequantise(codes: NDArray[np.integer]) -> FloatGrid:
 
 def neighbour_sum(values: FloatGrid) -> FloatGrid:
     """Sum of the 8 neighbours of every cell, with zero padding beyond the edges."""
-    p = np.pad(values, 1)
     ny, nx = values.shape
-    box = np.zeros_like(values)
-    for dy in range(3):  # 9 shifted slices: a loop over the kernel, not over cells
-        for dx in range(3):
-            box += p[dy : dy + ny, dx : dx + nx]
-    return box - values
+    p = np.zeros((ny + 2, nx + 2), dtype=np.float64)
+    p[1:-1, 1:-1] = values
+    # The 3 x 3 box sum is separable: three shifted rows, then three shifted columns.
+    rows = p[:, :-2] + p[:, 1:-1] + p[:, 2:]
+    box = rows[:-2] + rows[1:-1] + rows[2:]
+    result: FloatGrid = box - values
+    return result
 
 
 def smooth(values: FloatGrid) -> FloatGrid:

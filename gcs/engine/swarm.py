@@ -1,0 +1,320 @@
+"""The in-process swarm engine.
+
+One simulated clock drives the BS role, N agent cores (``uav_agent.core``, the same code a
+``uav-agent`` process runs) and N planes of fw_sim's model with its ArduPlane-like autopilot
+logic (``fw_sim.autopilot.SimVehicle``, the same code behind fw_sim's MAVLink endpoint). The
+engine is the only place that sees ground truth, and it uses it for exactly two things: the
+radio's range gate and the metrics. Agents learn about each other only from frames.
+
+Time advances in fixed physics steps. Every ``telemetry_period_s`` each agent gets its own
+plane's state (as a 4 Hz GLOBAL_POSITION_INT stream would give it) and its sensor's view of
+targets; agents whose deadline has come run their timers; frames are delivered at once to the
+live nodes within R of the sender; commands go to the autopilots; metrics sample every
+``sample_period_s``. Same scenario and seed, same result.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from fw_sim.autopilot.modes import PlaneMode
+from fw_sim.autopilot.vehicle import SimVehicle, Target
+from fw_sim.geo import GeoFrame
+from fw_sim.model.fleet import Fleet
+from fw_sim.model.params import AirframeParams, BatteryParams
+from gcs.engine.radio import adjacency
+from gcs.metrics import SeedMetrics, SwarmMetricsRecorder
+from uav_agent.config import Scenario
+from uav_agent.core.agent import Role, UavAgent
+from uav_agent.core.base_station import BaseStation
+from uav_agent.core.io import Frame, GoTo, Loiter, Record, Telemetry
+from uav_agent.core.params import AgentParams, agent_params_from_scenario
+
+log = logging.getLogger(__name__)
+
+Progress = Callable[[float], None]
+
+
+@dataclass(frozen=True, slots=True)
+class EngineOptions:
+    telemetry_period_s: float = 0.25
+    """How often an agent hears its own autopilot (and looks with its sensor), seconds."""
+    sample_period_s: float = 1.0
+    """How often the metrics sample the ground truth, seconds."""
+
+
+@dataclass(slots=True)
+class EngineResult:
+    seed: int
+    metrics: SeedMetrics
+    records: list[Record]
+    counters: dict[str, int]
+    partial: bool
+    sim_time_s: float
+    failures: dict[int, float] = field(default_factory=dict)
+
+
+def battery_params(s: Scenario) -> BatteryParams:
+    e = s.energy
+    # speed_drain is per metre flown, i.e. per second per m/s: the same number as speed_rate.
+    return BatteryParams(
+        idle_rate=e.idle_drain_pct_per_s,
+        speed_rate=e.speed_drain_pct_per_m,
+        bank_rate=e.bank_drain_pct_per_s,
+    )
+
+
+class SwarmEngine:
+    """A whole run of one scenario and seed; call ``run()`` once."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        seed: int,
+        *,
+        options: EngineOptions | None = None,
+        agent_params: AgentParams | None = None,
+    ) -> None:
+        self.scenario = scenario
+        self.seed = seed
+        self.options = options or EngineOptions()
+        s = scenario
+        n = s.swarm.uavs
+        self.n = n
+        seq = np.random.SeedSequence(seed)
+        world_seq, bs_seq, *agent_seqs = seq.spawn(n + 2)
+        world = np.random.default_rng(world_seq)
+        params = agent_params or agent_params_from_scenario(s)
+        self.params = params
+        speed = s.swarm.speed_mps
+        airframe = AirframeParams(
+            cruise_speed=speed,
+            min_speed=min(10.0, speed),
+            max_speed=max(50.0, speed),
+            max_bank_deg=s.swarm.max_bank_deg,
+            cruise_altitude=s.swarm.altitude_m,
+        )
+        self.fleet = Fleet(n, airframe, battery_params(s), dt=s.run.physics_dt_s)
+        frame = GeoFrame(s.world.origin_lat_deg, s.world.origin_lon_deg, s.world.origin_alt_m)
+        cx, cy = s.swarm.launch_center_m
+        hx, hy = s.swarm.launch_half_extent_m
+        launch = np.column_stack(
+            [world.uniform(cx - hx, cx + hx, n), world.uniform(cy - hy, cy + hy, n)]
+        )
+        headings = world.uniform(0.0, 360.0, n)
+        self.fleet.battery[:] = world.uniform(s.energy.initial_min_pct, s.energy.initial_max_pct, n)
+        # Failures: a fixed number of UAVs, each dying at a time uniform in the window.
+        self.failures: dict[int, float] = {}
+        k = s.failed_uavs
+        if k > 0:
+            chosen = world.choice(n, size=k, replace=False)
+            times = world.uniform(s.failures.window_start_s, s.failures.window_end_s, k)
+            for i, t in sorted(zip(chosen.tolist(), times.tolist(), strict=True)):
+                self.fleet.set_fail_time(i, t)
+                self.failures[i + 1] = t
+        self.vehicles: list[SimVehicle] = []
+        for i in range(n):
+            v = SimVehicle(
+                self.fleet,
+                i,
+                frame,
+                sysid=i + 1,
+                home=(float(launch[i, 0]), float(launch[i, 1])),
+                heading_deg=float(headings[i]),
+                loiter_radius=s.swarm.loiter_radius_m,
+            )
+            v.start_airborne(PlaneMode.GUIDED, 0.0)
+            v.events.clear()
+            self.vehicles.append(v)
+        self.agents = [
+            UavAgent(i + 1, params, np.random.default_rng(agent_seqs[i])) for i in range(n)
+        ]
+        self.bs = BaseStation(params, np.random.default_rng(bs_seq))
+        self.recorder = SwarmMetricsRecorder.from_scenario(s, seed)
+        grid = params.grid
+        self.target_cells = [grid.cell_of(float(e), float(nn)) for e, nn in s.target_positions]
+        self.records: list[Record] = []
+        self.dead_reported: set[int] = set()
+        # Node k's true position: row 0 the BS, row i + 1 UAV i.
+        self.positions = np.zeros((n + 1, 2))
+        self.positions[0] = params.bs_position
+        self.alive = np.ones(n + 1, dtype=np.bool_)
+        self.deadlines = np.zeros(n + 1)
+        self.deadlines[0] = self.bs.get_timer()
+        for i, a in enumerate(self.agents):
+            self.deadlines[i + 1] = a.get_timer()
+        self.frames_delivered = 0
+        self.frames_sent = 0
+
+    # --- the loop ---------------------------------------------------------------------------
+
+    def run(
+        self,
+        until: float | None = None,
+        progress: Progress | None = None,
+        progress_every_s: float = 50.0,
+    ) -> EngineResult:
+        s = self.scenario
+        fleet = self.fleet
+        end = s.run.duration_s if until is None else min(until, s.run.duration_s)
+        dt = fleet.dt
+        steps = round(end / dt)
+        tel_every = max(1, round(self.options.telemetry_period_s / dt))
+        sample_every = max(1, round(self.options.sample_period_s / dt))
+        progress_every = max(1, round(progress_every_s / dt))
+        partial = False
+        if fleet.steps == 0:
+            self._sense_and_tell(0.0)
+            self.recorder.on_sample(0.0, self._uav_positions(), self.alive[1:].copy())
+        try:
+            # Resumable: run(until=a) then run(until=b) is the same as run(until=b).
+            for k in range(fleet.steps + 1, steps + 1):
+                fleet.step()
+                t = k * dt
+                for v in self.vehicles:
+                    v.update(t)
+                if k % tel_every == 0:
+                    self._sense_and_tell(t)
+                self._run_timers(t)
+                if k % sample_every == 0:
+                    self.recorder.on_sample(t, self._uav_positions(), self.alive[1:].copy())
+                if progress is not None and k % progress_every == 0:
+                    progress(t)
+        except KeyboardInterrupt:
+            partial = True
+            log.warning("seed %d stopped at t = %.1f s: results are partial", self.seed, fleet.time)
+        counters: dict[str, int] = {
+            "frames_sent": self.frames_sent,
+            "frames_delivered": self.frames_delivered,
+        }
+        for a in self.agents:
+            for key, value in a.counters.items():
+                counters[key] = counters.get(key, 0) + value
+        return EngineResult(
+            self.seed,
+            self.recorder.result(),
+            self.records,
+            counters,
+            partial,
+            fleet.time,
+            dict(self.failures),
+        )
+
+    def _uav_positions(self) -> npt.NDArray[np.float64]:
+        return np.column_stack([self.fleet.east, self.fleet.north])
+
+    def _sense_and_tell(self, t: float) -> None:
+        """Each live agent hears its own autopilot and looks with its own sensor."""
+        fleet = self.fleet
+        cell_m = self.params.grid.cell_m
+        ix = np.floor(fleet.east / cell_m).astype(np.int64)
+        iy = np.floor(fleet.north / cell_m).astype(np.int64)
+        ve = fleet.speed * np.sin(fleet.heading)
+        vn = fleet.speed * np.cos(fleet.heading)
+        for i, agent in enumerate(self.agents):
+            if not fleet.alive[i]:
+                self._mark_dead(i, t)
+                continue
+            agent.on_telemetry(
+                t,
+                Telemetry(
+                    (float(fleet.east[i]), float(fleet.north[i])),
+                    (float(ve[i]), float(vn[i])),
+                    float(fleet.alt[i]),
+                    float(fleet.battery[i]),
+                ),
+            )
+            if agent.role is Role.SEARCH:
+                cell = (int(ix[i]), int(iy[i]))
+                for target_id, tc in enumerate(self.target_cells):
+                    if tc == cell:
+                        agent.on_target_seen(t, target_id, cell)
+                        self._drain(i)
+
+    def _mark_dead(self, i: int, t: float) -> None:
+        node = i + 1
+        if node in self.dead_reported:
+            return
+        self.dead_reported.add(node)
+        self.alive[node] = False
+        self.deadlines[node] = math.inf
+        reason = "battery" if self.fleet.battery[i] <= 0 else "failure"
+        self.records.append(Record(t, node, "uav_failed", {"reason": reason}))
+
+    def _run_timers(self, t: float) -> None:
+        due = np.flatnonzero(self.deadlines <= t + 1e-9)
+        if due.size == 0:
+            return
+        outgoing: list[tuple[int, Frame]] = []
+        for node in due.tolist():
+            if node == 0:
+                self.bs.handle_timer(t)
+                outgoing.extend((0, f) for f in self.bs.frames_to_send())
+                self.deadlines[0] = self.bs.get_timer()
+                continue
+            i = node - 1
+            if not self.fleet.alive[i]:
+                self._mark_dead(i, t)
+                continue
+            agent = self.agents[i]
+            agent.handle_timer(t)
+            outgoing.extend((node, f) for f in agent.frames_to_send())
+            self._drain(i)
+            self.deadlines[node] = agent.get_timer()
+        if outgoing:
+            self._deliver(t, outgoing)
+
+    def _deliver(self, t: float, outgoing: list[tuple[int, Frame]]) -> None:
+        self.positions[1:, 0] = self.fleet.east
+        self.positions[1:, 1] = self.fleet.north
+        self.alive[1:] = self.fleet.alive
+        links = adjacency(self.positions, self.alive, self.params.radio_range_m)
+        for sender, frame in outgoing:
+            self.frames_sent += 1
+            targets = (
+                links[sender]
+                if frame.dest is None
+                else [frame.dest]
+                if frame.dest in links[sender]
+                else []
+            )
+            for node in targets:
+                self.frames_delivered += 1
+                if node == 0:
+                    self.bs.on_frame(t, frame.data)
+                else:
+                    self.agents[node - 1].on_frame(t, frame.data)
+
+    def _drain(self, i: int) -> None:
+        """Carry agent i's commands to its autopilot and keep its records."""
+        agent = self.agents[i]
+        v = self.vehicles[i]
+        for cmd in agent.commands():
+            if isinstance(cmd, GoTo):
+                ok = v.guided_goto(Target(cmd.aim[0], cmd.aim[1], cmd.altitude_m), v.fleet.time)
+            elif isinstance(cmd, Loiter):
+                ok = v.guided_goto(
+                    Target(cmd.centre[0], cmd.centre[1], cmd.altitude_m),
+                    v.fleet.time,
+                    radius=cmd.radius_m,
+                    clockwise=cmd.clockwise,
+                )
+            else:  # pragma: no cover - the Command union is closed
+                ok = False
+            if not ok:
+                log.warning("UAV %d: autopilot refused %s", i + 1, cmd)
+        self.records.extend(agent.records())
+
+
+def run_seed(
+    scenario: Scenario, seed: int, progress: Progress | None = None, **kwargs: Any
+) -> EngineResult:
+    """Build and run one engine (the unit of work of ``gcs simulate``)."""
+    return SwarmEngine(scenario, seed, **kwargs).run(progress=progress)

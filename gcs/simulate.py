@@ -1,0 +1,191 @@
+"""``gcs simulate``: run a scenario in the in-process engine over several seeds, in parallel.
+
+``main(config)``-style entry point kept apart from argument parsing: ``simulate(...)`` is what
+scripts call. Seeds run in worker processes (one per core by default); a progress bar shows
+simulated seconds done over all seeds. Ctrl-C stops every seed where it is and writes what
+was measured, marked partial.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing as mp
+import os
+import queue
+from collections.abc import Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from gcs.engine import EngineResult, run_seed
+from gcs.results import write_results
+from gcs.results.atomic import atomic_write_text
+from uav_agent.config import Scenario, dump_scenario_yaml, scenario_to_dict
+
+log = logging.getLogger(__name__)
+
+_progress_queue: Any = None
+
+
+@dataclass(frozen=True, slots=True)
+class SimulateOutcome:
+    out_dir: Path
+    results: list[EngineResult]
+    partial: bool
+
+
+def _init_worker(q: Any) -> None:
+    global _progress_queue
+    _progress_queue = q
+
+
+def _worker(scenario: Scenario, seed: int) -> EngineResult:
+    last = [0.0]
+
+    def report(t: float) -> None:
+        if _progress_queue is not None:
+            _progress_queue.put(t - last[0])
+        last[0] = t
+
+    result = run_seed(scenario, seed, progress=report)
+    report(result.sim_time_s)
+    return result
+
+
+def seeds_for(scenario: Scenario, count: int, first: int | None = None) -> list[int]:
+    start = scenario.run.seed if first is None else first
+    return [start + k for k in range(count)]
+
+
+def simulate(
+    scenario: Scenario,
+    seeds: Sequence[int],
+    out_dir: Path,
+    *,
+    jobs: int | None = None,
+    show_progress: bool = True,
+) -> SimulateOutcome:
+    """Run every seed, write the results folder, return what was run."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out_dir / "scenario.yaml", dump_scenario_yaml(scenario))
+    total = scenario.run.duration_s * len(seeds)
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds)))
+    results: dict[int, EngineResult] = {}
+    interrupted = False
+    bar = tqdm(
+        total=total,
+        unit="sim s",
+        disable=not show_progress,
+        dynamic_ncols=True,
+        desc=f"{scenario.name} x{len(seeds)} seeds",
+        bar_format=(
+            "{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} sim s [{elapsed}<{remaining}]"
+        ),
+    )
+    try:
+        if jobs == 1:
+            for seed in seeds:
+                r = run_seed(scenario, seed, progress=_bar_updater(bar))
+                results[seed] = r
+                if r.partial:
+                    interrupted = True
+                    break
+        else:
+            interrupted = _run_pool(scenario, seeds, jobs, bar, results)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
+    ordered = [results[s] for s in seeds if s in results]
+    partial = interrupted or len(ordered) < len(seeds) or any(r.partial for r in ordered)
+    _write(out_dir, scenario, ordered, partial)
+    return SimulateOutcome(out_dir, ordered, partial)
+
+
+def _bar_updater(bar: Any) -> Any:
+    last = [0.0]
+
+    def update(t: float) -> None:
+        bar.update(t - last[0])
+        last[0] = t
+
+    return update
+
+
+def _run_pool(
+    scenario: Scenario, seeds: Sequence[int], jobs: int, bar: Any, results: dict[int, EngineResult]
+) -> bool:
+    ctx = mp.get_context()
+    q = ctx.Queue()
+    interrupted = False
+    with ProcessPoolExecutor(
+        max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(q,)
+    ) as pool:
+        futures: dict[Future[EngineResult], int] = {
+            pool.submit(_worker, scenario, seed): seed for seed in seeds
+        }
+        pending = set(futures)
+        while pending:
+            try:
+                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                for f in done:
+                    if f.cancelled():
+                        continue
+                    r = f.result()
+                    results[futures[f]] = r
+                    interrupted |= r.partial
+                _drain_progress(q, bar)
+            except KeyboardInterrupt:
+                # Workers got the same SIGINT: each stops and returns what it measured;
+                # seeds not yet started are dropped.
+                interrupted = True
+                for f in pending:
+                    f.cancel()
+    _drain_progress(q, bar)
+    q.close()
+    return interrupted
+
+
+def _drain_progress(q: Any, bar: Any) -> None:
+    while True:
+        try:
+            dt = q.get_nowait()
+        except (queue.Empty, EOFError, OSError):
+            return
+        bar.update(dt)
+
+
+def _write(out_dir: Path, scenario: Scenario, results: list[EngineResult], partial: bool) -> None:
+    extra = {
+        "seeds_run": [r.seed for r in results],
+        "sim_time_s": {str(r.seed): r.sim_time_s for r in results},
+        "failures": {str(r.seed): {str(k): v for k, v in r.failures.items()} for r in results},
+        "counters": {str(r.seed): r.counters for r in results},
+    }
+    write_results(
+        out_dir,
+        scenario=scenario_to_dict(scenario),
+        seeds=[r.metrics for r in results],
+        partial=partial,
+        extra=extra,
+    )
+    lines = []
+    for r in results:
+        for rec in r.records:
+            lines.append(
+                json.dumps(
+                    {
+                        "seed": r.seed,
+                        "t": round(rec.time_s, 3),
+                        "node": rec.node_id,
+                        "kind": rec.kind,
+                        **rec.details,
+                    },
+                    sort_keys=True,
+                )
+            )
+    atomic_write_text(out_dir / "events.jsonl", "\n".join(lines) + ("\n" if lines else ""))

@@ -1,0 +1,208 @@
+"""The UAV agent core: one UAV's companion-computer brain, as a sans-IO state machine.
+
+Inputs are calls with ``now``: ``on_telemetry`` (the UAV's own autopilot), ``on_frame`` (a
+mesh frame received), ``on_target_seen`` (its own sensor) and ``handle_timer``. Outputs are
+drained by the adapter: ``frames_to_send()``, ``commands()`` (autopilot commands),
+``records()`` (for logs and metrics) and ``get_timer()`` (the next deadline). The core knows
+only what this UAV could know in the air: nothing here reads another node's true state.
+
+The same object runs in the in-process engine and in a ``uav-agent`` process.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter
+from enum import StrEnum
+
+import numpy as np
+
+from uav_agent.core.frames import read_hello
+from uav_agent.core.io import Command, Frame, GoTo, Loiter, Record, Telemetry
+from uav_agent.core.params import AgentParams
+from uav_agent.mesh.hello import Hello, patch_from_array
+from uav_agent.mesh.neighbours import NeighbourTable, hello_interval
+from uav_agent.mobility.grid import Cell, Vec2
+from uav_agent.mobility.pheromone import PheromoneMap
+from uav_agent.mobility.records import OwnState, Reason
+from uav_agent.mobility.registry import MobilityModel, create_mobility_model
+
+log = logging.getLogger(__name__)
+
+
+class Role(StrEnum):
+    SEARCH = "search"
+    """Covering the map with the mobility model."""
+    TARGET = "target"
+    """Circling a target it found, for the rest of the run."""
+
+
+class UavAgent:
+    """One UAV's agent core. ``rng`` is its own seeded generator, its only randomness."""
+
+    def __init__(self, node_id: int, params: AgentParams, rng: np.random.Generator) -> None:
+        self.node_id = node_id
+        self.params = params
+        self.rng = rng
+        grid = params.grid
+        self.pheromone = PheromoneMap(grid, params.evaporation, params.diffusion)
+        self.neighbours = NeighbourTable(node_id, params=params.neighbours)
+        self.model: MobilityModel = create_mobility_model(
+            params.mobility_model, params.mobility_params
+        )
+        self.role = Role.SEARCH
+        self.telemetry: Telemetry | None = None
+        self.cell: Cell | None = None
+        self.waypoint: Vec2 | None = None
+        self.target_cell: Cell | None = None
+        self.target_id: int | None = None
+        self.counters: Counter[str] = Counter()
+        start = params.start_time_s
+        self._next_pheromone = start + params.pheromone_period_s
+        # A random first Hello spreads the swarm's Hellos over the period.
+        self._next_hello = start + float(rng.uniform(0.0, params.neighbours.hello_period_s))
+        self._next_control = start
+        self._frames: list[Frame] = []
+        self._commands: list[Command] = []
+        self._records: list[Record] = []
+
+    # --- inputs -----------------------------------------------------------------------------
+
+    def on_telemetry(self, now: float, telemetry: Telemetry) -> None:
+        self.telemetry = telemetry
+        grid = self.params.grid
+        e, n = telemetry.position
+        if not grid.in_map(e, n):
+            self.cell = None
+            return
+        cell = grid.cell_of(e, n)
+        if cell != self.cell:
+            # Entering a cell scans it: the repel pheromone there is set to 1.
+            self.cell = cell
+            self.pheromone.deposit(cell)
+
+    def on_frame(self, now: float, data: bytes) -> None:
+        """A frame heard on the mesh; malformed frames are counted and dropped."""
+        hello = read_hello(data, self.counters, f"node {self.node_id}")
+        if hello is not None:
+            self._on_hello(now, hello)
+
+    def _on_hello(self, now: float, hello: Hello) -> None:
+        if hello.node_id == self.node_id:
+            return
+        self.counters["hellos_in"] += 1
+        self.neighbours.on_hello(hello, now)
+        self.pheromone.merge_patch(hello.patch_centre_cell, hello.patch_array())
+
+    def on_target_seen(self, now: float, target_id: int, cell: Cell) -> None:
+        """The UAV's sensor sees a target in ``cell`` (the cell the UAV is scanning).
+
+        It becomes that target's UAV unless a neighbour announces it already circles it.
+        """
+        if self.role is Role.TARGET:
+            return
+        for rec in self.neighbours.live(now):
+            if rec.hello.monitoring_target and rec.hello.next_waypoint_cell == cell:
+                return
+        self.role = Role.TARGET
+        self.target_id = target_id
+        self.target_cell = cell
+        centre = self.params.grid.cell_centre(*cell)
+        self.waypoint = centre
+        self._commands.append(Loiter(centre, self.params.loiter_radius_m, self.params.altitude_m))
+        self._record(now, "target_found", target=target_id, cell=list(cell))
+
+    # --- timers -----------------------------------------------------------------------------
+
+    def get_timer(self) -> float:
+        t = min(self._next_pheromone, self._next_hello, self._next_control)
+        nb = self.neighbours.get_timer()
+        return t if nb is None else min(t, nb)
+
+    def handle_timer(self, now: float) -> None:
+        p = self.params
+        while now + 1e-9 >= self._next_pheromone:
+            self.pheromone.evaporate_and_diffuse(self.cell)
+            self._next_pheromone += p.pheromone_period_s
+        self.neighbours.handle_timer(now)
+        if now + 1e-9 >= self._next_hello:
+            self._send_hello(now)
+            self._next_hello = now + hello_interval(self.rng, p.neighbours)
+        if now + 1e-9 >= self._next_control:
+            self._control(now)
+            self._next_control = now + p.control_period_s
+
+    def _control(self, now: float) -> None:
+        if self.role is not Role.SEARCH or self.telemetry is None:
+            return
+        tel = self.telemetry
+        ve, vn = tel.velocity
+        speed = math.hypot(ve, vn)
+        own = OwnState(
+            self.node_id, tel.position, math.atan2(ve, vn) % (2 * math.pi), speed, self.waypoint
+        )
+        views = self.neighbours.mobility_views(now, self.params.grid)
+        decision = self.model.next_waypoint(now, own, views, self.pheromone, self.rng)
+        if decision.reason == Reason.KEEP and self.waypoint is not None:
+            return
+        wp = decision.waypoint
+        self.waypoint = wp
+        self._commands.append(GoTo(wp, self._aim(tel.position, wp), self.params.altitude_m))
+        self.counters["waypoints"] += 1
+        self._record(now, "waypoint", reason=str(decision.reason), waypoint=[wp[0], wp[1]])
+
+    def _aim(self, here: Vec2, wp: Vec2) -> Vec2:
+        de, dn = wp[0] - here[0], wp[1] - here[1]
+        d = math.hypot(de, dn)
+        if d < 1e-6 or self.params.aim_beyond_m <= 0:
+            return wp
+        k = self.params.aim_beyond_m / d
+        return (wp[0] + de * k, wp[1] + dn * k)
+
+    # --- Hello ------------------------------------------------------------------------------
+
+    def _send_hello(self, now: float) -> None:
+        if self.telemetry is None:
+            return
+        grid = self.params.grid
+        tel = self.telemetry
+        centre = grid.clamp_cell(*grid.cell_of(*tel.position))
+        wp_cell: Cell | None = None
+        if self.role is Role.TARGET:
+            wp_cell = self.target_cell
+        elif self.waypoint is not None and grid.in_map(*self.waypoint):
+            wp_cell = grid.cell_of(*self.waypoint)
+        hello = Hello(
+            node_id=self.node_id,
+            send_time_s=now,
+            position=tel.position,
+            velocity=tel.velocity,
+            patch_centre_cell=centre,
+            patch=patch_from_array(self.pheromone.extract_patch(centre)),
+            hop_count=self.neighbours.hop_count(now),
+            energy_pct=max(0.0, min(100.0, tel.battery_pct)),
+            il=0,
+            next_waypoint_cell=wp_cell,
+            monitoring_target=self.role is Role.TARGET,
+            bs_seq=self.neighbours.bs_seq(now),
+        )
+        self._frames.append(Frame(hello.encode()))
+        self.counters["hellos_out"] += 1
+
+    # --- outputs ----------------------------------------------------------------------------
+
+    def _record(self, now: float, kind: str, **details: object) -> None:
+        self._records.append(Record(now, self.node_id, kind, dict(details)))
+
+    def frames_to_send(self) -> list[Frame]:
+        out, self._frames = self._frames, []
+        return out
+
+    def commands(self) -> list[Command]:
+        out, self._commands = self._commands, []
+        return out
+
+    def records(self) -> list[Record]:
+        out, self._records = self._records, []
+        return out

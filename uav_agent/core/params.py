@@ -1,0 +1,117 @@
+"""The agent core's parameters, and how a scenario file sets them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from uav_agent.config import Scenario
+from uav_agent.config.enums import MobilityModel, PheromoneMerge
+from uav_agent.mesh.neighbours import NeighbourParams
+from uav_agent.mobility.bscap import BscapParams
+from uav_agent.mobility.concov import ConcovParams
+from uav_agent.mobility.grid import Grid, Vec2
+from uav_agent.mobility.random_waypoint import RandomWaypointParams
+
+
+@dataclass(frozen=True, slots=True)
+class AgentParams:
+    """Everything one agent (or the BS role) needs to know before take-off."""
+
+    grid: Grid = field(default_factory=Grid)
+    bs_position: Vec2 = (3000.0, 200.0)
+    radio_range_m: float = 1000.0
+    altitude_m: float = 300.0
+    mobility_model: str = "bs-cap"
+    mobility_params: Any = None
+    """The model's parameter dataclass (BscapParams, ConcovParams, ...); None: its defaults."""
+    evaporation: float = 0.006
+    diffusion: float = 0.006
+    pheromone_period_s: float = 1.0
+    whole_map_merge: bool = False
+    neighbours: NeighbourParams = field(default_factory=NeighbourParams)
+    control_period_s: float = 1.0
+    """How often the mobility model is asked where to fly, seconds."""
+    aim_beyond_m: float = 500.0
+    """A GoTo commands a guided target this far beyond the waypoint, on the line from the UAV.
+
+    ArduPlane flies a guided target by circling it at WP_LOITER_RAD, so it never passes
+    within a 50 m acceptance radius of the target itself; aiming past the waypoint makes the
+    plane fly straight through it, and the agent replans when it gets there.
+    """
+    loiter_radius_m: float = 100.0
+    """Radius a target UAV circles its target at, metres."""
+    start_time_s: float = 0.0
+
+
+def agent_params_from_scenario(s: Scenario) -> AgentParams:
+    m = s.mobility
+    grid = Grid(width_m=s.world.width_m, height_m=s.world.height_m, cell_m=s.world.cell_m)
+    bs = (float(s.world.bs_position_m[0]), float(s.world.bs_position_m[1]))
+    model = s.mobility_model
+    params: Any
+    if model is MobilityModel.BS_CAP:
+        params = BscapParams(
+            radio_range_m=s.world.radio_range_m,
+            beta=m.beta,
+            bs_position=bs,
+            acceptance_radius_m=m.acceptance_radius_m,
+            pass_radius_m=m.pass_radius_m,
+            edge_margin_m=m.edge_margin_m,
+            degree_full_weight_fraction=m.degree_full_weight_fraction,
+            candidate_step_cells=m.candidate_step_cells,
+            candidate_turns_deg=tuple(m.candidate_turns_deg),
+            evaporation=m.evaporation,
+            diffusion=m.diffusion,
+            whole_map_merge=m.merge is PheromoneMerge.WHOLE_MAP,
+            oracle_connectivity=m.oracle_connectivity,
+            return_to_bs_without_route=m.return_to_bs_without_route,
+            avoidance_enabled=m.avoidance_enabled,
+            avoidance_distance_m=m.avoidance_distance_m,
+            avoidance_lookahead_s=m.avoidance_lookahead_s,
+            avoidance_away_m=m.avoidance_away_m,
+            avoidance_forward_m=m.avoidance_forward_m,
+        )
+    elif model is MobilityModel.CONCOV:
+        params = ConcovParams(
+            radio_range_m=s.world.radio_range_m,
+            omega=m.concov_omega,
+            attract_fraction=m.concov_attract_fraction,
+            edge_range_m=m.concov_edge_range_m,
+            edge_gain=m.concov_edge_gain,
+            lookahead_m=m.concov_lookahead_m,
+            avoidance_enabled=m.avoidance_enabled,
+            avoidance_distance_m=m.avoidance_distance_m,
+            avoidance_lookahead_s=m.avoidance_lookahead_s,
+            avoidance_away_m=m.avoidance_away_m,
+            avoidance_forward_m=m.avoidance_forward_m,
+        )
+    else:
+        params = RandomWaypointParams(
+            acceptance_radius_m=m.acceptance_radius_m,
+            pass_radius_m=m.pass_radius_m,
+        )
+    h = s.hello
+    return AgentParams(
+        grid=grid,
+        bs_position=bs,
+        radio_range_m=s.world.radio_range_m,
+        altitude_m=s.swarm.altitude_m,
+        mobility_model=str(model.value),
+        mobility_params=params,
+        evaporation=m.evaporation,
+        diffusion=m.diffusion,
+        pheromone_period_s=m.pheromone_period_s,
+        whole_map_merge=m.merge is PheromoneMerge.WHOLE_MAP,
+        neighbours=NeighbourParams(
+            hello_period_s=h.period_s,
+            hello_jitter_s=h.jitter_s,
+            missed_periods=h.missed_periods,
+            max_hop_count=h.max_hop_count,
+            expiry_grace_s=h.expiry_grace_s,
+            route_timeout_periods=h.route_timeout_periods,
+        ),
+        loiter_radius_m=s.swarm.loiter_radius_m,
+        control_period_s=m.control_period_s,
+        aim_beyond_m=m.aim_beyond_m,
+    )
