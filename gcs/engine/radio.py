@@ -1,8 +1,9 @@
 """The engine's stand-in for the radio: a frame reaches exactly the live nodes within R.
 
 Ground truth lives here, and only here (with the metrics): the true positions at the time of
-sending gate delivery. The unit-disk links are found with the spatial hash, once per instant
-at which anything is sent, and receivers are visited in node order so a run is reproducible.
+sending gate delivery. The live nodes are binned once per sending instant into a grid of
+cells of size R (``gcs.spatial.SpatialIndex``) and each frame's receivers are read from the
+9 cells around its sender, in node order so a run is reproducible.
 """
 
 from __future__ import annotations
@@ -10,20 +11,19 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from gcs.spatial import pairs_within
+from gcs.spatial import SpatialIndex
 
 
-def adjacency(
-    positions: npt.NDArray[np.float64], alive: npt.NDArray[np.bool_], radius: float
-) -> list[list[int]]:
-    """For each node, the live nodes within ``radius`` of it, ascending (empty when dead)."""
-    n = len(positions)
-    i, j = pairs_within(positions, radius, alive)
-    out: list[list[int]] = [[] for _ in range(n)]
-    # pairs come sorted by (i, j); adding both directions then sorting keeps node order.
-    for a, b in zip(i.tolist(), j.tolist(), strict=True):
-        out[a].append(b)
-        out[b].append(a)
-    for lst in out:
-        lst.sort()
-    return out
+class RangeGate:
+    """Who hears a frame sent now: built from the true positions of this instant."""
+
+    def __init__(
+        self, positions: npt.NDArray[np.float64], alive: npt.NDArray[np.bool_], radius: float
+    ) -> None:
+        self._positions = positions
+        self._index = SpatialIndex(positions, radius, alive)
+
+    def receivers(self, sender: int) -> list[int]:
+        """The live nodes other than ``sender`` within R of it, ascending."""
+        idx: list[int] = self._index.query(self._positions[sender]).tolist()
+        return [k for k in idx if k != sender]

@@ -29,7 +29,7 @@ from fw_sim.autopilot.vehicle import SimVehicle, Target
 from fw_sim.geo import GeoFrame
 from fw_sim.model.fleet import Fleet
 from fw_sim.model.params import AirframeParams, BatteryParams
-from gcs.engine.radio import adjacency
+from gcs.engine.radio import RangeGate
 from gcs.metrics import SeedMetrics, SwarmMetricsRecorder
 from uav_agent.config import Scenario
 from uav_agent.core.agent import Role, UavAgent
@@ -214,26 +214,25 @@ class SwarmEngine:
         """Each live agent hears its own autopilot and looks with its own sensor."""
         fleet = self.fleet
         cell_m = self.params.grid.cell_m
-        ix = np.floor(fleet.east / cell_m).astype(np.int64)
-        iy = np.floor(fleet.north / cell_m).astype(np.int64)
-        ve = fleet.speed * np.sin(fleet.heading)
-        vn = fleet.speed * np.cos(fleet.heading)
+        # One conversion to Python floats per array, not one per element.
+        east = fleet.east.tolist()
+        north = fleet.north.tolist()
+        ve = (fleet.speed * np.sin(fleet.heading)).tolist()
+        vn = (fleet.speed * np.cos(fleet.heading)).tolist()
+        alt = fleet.alt.tolist()
+        battery = fleet.battery.tolist()
+        alive = fleet.alive.tolist()
+        targets = self.target_cells
         for i, agent in enumerate(self.agents):
-            if not fleet.alive[i]:
+            if not alive[i]:
                 self._mark_dead(i, t)
                 continue
             agent.on_telemetry(
-                t,
-                Telemetry(
-                    (float(fleet.east[i]), float(fleet.north[i])),
-                    (float(ve[i]), float(vn[i])),
-                    float(fleet.alt[i]),
-                    float(fleet.battery[i]),
-                ),
+                t, Telemetry((east[i], north[i]), (ve[i], vn[i]), alt[i], battery[i])
             )
-            if agent.role is Role.SEARCH:
-                cell = (int(ix[i]), int(iy[i]))
-                for target_id, tc in enumerate(self.target_cells):
+            if targets and agent.role is Role.SEARCH:
+                cell = (math.floor(east[i] / cell_m), math.floor(north[i] / cell_m))
+                for target_id, tc in enumerate(targets):
                     if tc == cell:
                         agent.on_target_seen(t, target_id, cell)
                         self._drain(i)
@@ -275,16 +274,11 @@ class SwarmEngine:
         self.positions[1:, 0] = self.fleet.east
         self.positions[1:, 1] = self.fleet.north
         self.alive[1:] = self.fleet.alive
-        links = adjacency(self.positions, self.alive, self.params.radio_range_m)
+        gate = RangeGate(self.positions, self.alive, self.params.radio_range_m)
         for sender, frame in outgoing:
             self.frames_sent += 1
-            targets = (
-                links[sender]
-                if frame.dest is None
-                else [frame.dest]
-                if frame.dest in links[sender]
-                else []
-            )
+            heard = gate.receivers(sender)
+            targets = heard if frame.dest is None else [n for n in heard if n == frame.dest]
             for node in targets:
                 self.frames_delivered += 1
                 if node == 0:

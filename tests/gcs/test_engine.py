@@ -55,24 +55,26 @@ def test_same_seed_twice_gives_byte_identical_metrics_json(tmp_path: Path) -> No
 
 def test_a_frame_reaches_exactly_the_nodes_within_range(monkeypatch: pytest.MonkeyPatch) -> None:
     import gcs.engine.swarm as swarm
-    from gcs.engine.radio import adjacency as real
+    from gcs.engine.radio import RangeGate
 
     checked = [0]
 
-    def brute_checked(positions: np.ndarray, alive: np.ndarray, radius: float) -> list[list[int]]:
-        links = real(positions, alive, radius)
-        d = np.hypot(*(positions[:, None, :] - positions[None, :, :]).transpose(2, 0, 1))
-        for a in range(len(positions)):
-            expected = [
-                b
-                for b in range(len(positions))
-                if b != a and alive[a] and alive[b] and d[a, b] <= radius
-            ]
-            assert links[a] == expected
-        checked[0] += 1
-        return links
+    class BruteChecked(RangeGate):
+        def __init__(self, positions: np.ndarray, alive: np.ndarray, radius: float) -> None:
+            super().__init__(positions, alive, radius)
+            self.p, self.a, self.r = positions.copy(), alive.copy(), radius
 
-    monkeypatch.setattr(swarm, "adjacency", brute_checked)
+        def receivers(self, sender: int) -> list[int]:
+            heard = super().receivers(sender)
+            d = np.hypot(*(self.p - self.p[sender]).T)
+            expected = [
+                b for b in range(len(self.p)) if b != sender and self.a[b] and d[b] <= self.r
+            ]
+            assert heard == expected
+            checked[0] += 1
+            return heard
+
+    monkeypatch.setattr(swarm, "RangeGate", BruteChecked)
     engine = SwarmEngine(small("run.duration_s=120", "run.metrics_end_s=120"), 5)
     heard: list[tuple[int, int, float]] = []
     for agent in engine.agents:
@@ -87,9 +89,8 @@ def test_a_frame_reaches_exactly_the_nodes_within_range(monkeypatch: pytest.Monk
 
         agent.on_frame = spy  # type: ignore[method-assign]
     engine.run()
-    assert heard and checked[0] > 10
+    assert heard and checked[0] > 100
     assert max(d for _, _, d in heard) <= 1000.0
-    # And nobody in range was left out: every delivery instant's pairs within R were used.
     assert engine.frames_delivered == len(heard) + engine.bs.counters["hellos_in"]
 
 

@@ -18,7 +18,7 @@ from enum import StrEnum
 
 import numpy as np
 
-from uav_agent.core.frames import read_hello
+from uav_agent.core.frames import map_share, merge_heard, read_frame
 from uav_agent.core.io import Command, Frame, GoTo, Loiter, Record, Telemetry
 from uav_agent.core.params import AgentParams
 from uav_agent.mesh.hello import Hello, patch_from_array
@@ -84,16 +84,13 @@ class UavAgent:
 
     def on_frame(self, now: float, data: bytes) -> None:
         """A frame heard on the mesh; malformed frames are counted and dropped."""
-        hello = read_hello(data, self.counters, f"node {self.node_id}")
-        if hello is not None:
-            self._on_hello(now, hello)
-
-    def _on_hello(self, now: float, hello: Hello) -> None:
-        if hello.node_id == self.node_id:
+        packet = read_frame(data, self.counters, f"node {self.node_id}")
+        if packet is None or packet.node_id == self.node_id:
             return
-        self.counters["hellos_in"] += 1
-        self.neighbours.on_hello(hello, now)
-        self.pheromone.merge_patch(hello.patch_centre_cell, hello.patch_array())
+        if isinstance(packet, Hello):
+            self.counters["hellos_in"] += 1
+            self.neighbours.on_hello(packet, now)
+        merge_heard(self.pheromone, packet, self.params.whole_map_merge, self.counters)
 
     def on_target_seen(self, now: float, target_id: int, cell: Cell) -> None:
         """The UAV's sensor sees a target in ``cell`` (the cell the UAV is scanning).
@@ -189,6 +186,8 @@ class UavAgent:
         )
         self._frames.append(Frame(hello.encode()))
         self.counters["hellos_out"] += 1
+        if self.params.whole_map_merge:
+            self._frames.append(Frame(map_share(self.node_id, now, self.pheromone)))
 
     # --- outputs ----------------------------------------------------------------------------
 

@@ -11,7 +11,7 @@ from collections import Counter
 
 import numpy as np
 
-from uav_agent.core.frames import read_hello
+from uav_agent.core.frames import map_share, merge_heard, read_frame
 from uav_agent.core.io import Frame
 from uav_agent.core.params import AgentParams
 from uav_agent.mesh.hello import Hello, patch_from_array
@@ -45,12 +45,13 @@ class BaseStation:
         the swarm checks its routes against (see :mod:`uav_agent.mesh.neighbours`)."""
 
     def on_frame(self, now: float, data: bytes) -> None:
-        hello = read_hello(data, self.counters, "BS")
-        if hello is None or hello.node_id == self.node_id:
+        packet = read_frame(data, self.counters, "BS")
+        if packet is None or packet.node_id == self.node_id:
             return
-        self.counters["hellos_in"] += 1
-        self.neighbours.on_hello(hello, now)
-        self.pheromone.merge_patch(hello.patch_centre_cell, hello.patch_array())
+        if isinstance(packet, Hello):
+            self.counters["hellos_in"] += 1
+            self.neighbours.on_hello(packet, now)
+        merge_heard(self.pheromone, packet, self.params.whole_map_merge, self.counters)
 
     def get_timer(self) -> float:
         t = min(self._next_pheromone, self._next_hello)
@@ -80,6 +81,8 @@ class BaseStation:
             )
             self._frames.append(Frame(hello.encode()))
             self.counters["hellos_out"] += 1
+            if self.params.whole_map_merge:
+                self._frames.append(Frame(map_share(self.node_id, now, self.pheromone)))
             self._next_hello = now + hello_interval(self.rng, self.params.neighbours)
 
     def frames_to_send(self) -> list[Frame]:

@@ -1,4 +1,5 @@
-"""Reading mesh frames: the one place a core turns received bytes into a packet.
+"""Reading mesh frames: the one place a core turns received bytes into a packet, and the
+shared pheromone bookkeeping of every mesh node.
 
 Decoding is memoised on the frame's bytes: a broadcast reaches many nodes of the in-process
 engine as the very same bytes, and a decoded Hello is an immutable value, so sharing it
@@ -13,6 +14,8 @@ from functools import lru_cache
 
 from uav_agent.mesh.hello import Hello
 from uav_agent.mesh.packet_types import PacketType, WireFormatError, peek_type
+from uav_agent.mesh.pheromone_map import PheromoneMapShare
+from uav_agent.mobility.pheromone import PheromoneMap, dequantise, quantise
 
 log = logging.getLogger(__name__)
 
@@ -22,14 +25,42 @@ def _decode_hello(data: bytes) -> Hello:
     return Hello.decode(data)
 
 
-def read_hello(data: bytes, counters: Counter[str], who: str) -> Hello | None:
-    """The Hello in ``data``, or None (counted: ignored types, malformed frames)."""
+@lru_cache(maxsize=64)
+def _decode_map(data: bytes) -> PheromoneMapShare:
+    return PheromoneMapShare.decode(data)
+
+
+MeshPacket = Hello | PheromoneMapShare
+
+
+def read_frame(data: bytes, counters: Counter[str], who: str) -> MeshPacket | None:
+    """The packet in ``data``, or None (counted: ignored types, malformed frames)."""
     try:
-        if peek_type(data) != PacketType.HELLO:
-            counters["frames_ignored"] += 1
-            return None
-        return _decode_hello(bytes(data))
+        kind = peek_type(data)
+        if kind == PacketType.HELLO:
+            return _decode_hello(bytes(data))
+        if kind == PacketType.PHEROMONE_MAP:
+            return _decode_map(bytes(data))
+        counters["frames_ignored"] += 1
+        return None
     except WireFormatError as exc:
         counters["frames_malformed"] += 1
         log.debug("%s: dropped a malformed frame: %s", who, exc)
         return None
+
+
+def merge_heard(
+    pheromone: PheromoneMap, packet: MeshPacket, whole_map: bool, counters: Counter[str]
+) -> None:
+    """Fold a neighbour's pheromone into ours: its Hello's patch, or its whole map."""
+    if isinstance(packet, Hello):
+        pheromone.merge_patch(packet.patch_centre_cell, packet.patch_array())
+    elif whole_map:
+        pheromone.merge_map(dequantise(packet.codes))
+    else:
+        counters["maps_ignored"] += 1
+
+
+def map_share(node_id: int, now: float, pheromone: PheromoneMap) -> bytes:
+    """Our whole map as a packet, for the whole-map merge option."""
+    return PheromoneMapShare(node_id, now, quantise(pheromone.values)).encode()

@@ -32,6 +32,7 @@ project keeps one counter for the whole run.
 from __future__ import annotations
 
 import logging
+import math
 import random
 from dataclasses import dataclass
 
@@ -149,7 +150,16 @@ class NeighbourTable:
         params: timing and hop-count parameters.
     """
 
-    __slots__ = ("_best_seq", "_records", "_seq_raised_at_s", "is_bs", "own_id", "params")
+    __slots__ = (
+        "_best_seq",
+        "_records",
+        "_seq_raised_at_s",
+        "_views",
+        "_views_until",
+        "is_bs",
+        "own_id",
+        "params",
+    )
 
     def __init__(
         self, own_id: int, *, is_bs: bool = False, params: NeighbourParams | None = None
@@ -160,6 +170,10 @@ class NeighbourTable:
         self._records: dict[int, NeighbourRecord] = {}
         self._best_seq = 0
         self._seq_raised_at_s: float | None = None
+        # The mobility views are asked for every control step but change only when a Hello
+        # arrives or an entry expires: they are kept until then.
+        self._views: tuple[NeighbourView, ...] | None = None
+        self._views_until = -math.inf
 
     def on_hello(self, hello: Hello, now: float) -> bool:
         """Record a received Hello; True if it made a new neighbour.
@@ -177,6 +191,7 @@ class NeighbourTable:
         self._records[hello.node_id] = NeighbourRecord(
             hello=hello, heard_at_s=now, expires_at_s=now + self.params.expiry_s
         )
+        self._views = None
         if hello.bs_seq > self._best_seq:
             self._best_seq = hello.bs_seq
             self._seq_raised_at_s = now
@@ -196,6 +211,7 @@ class NeighbourTable:
         gone = sorted(n for n, r in self._records.items() if r.expires_at_s <= now)
         for n in gone:
             del self._records[n]
+            self._views = None
             _log.debug("node %d: neighbour %d expired at %.3f", self.own_id, n, now)
         return tuple(gone)
 
@@ -279,5 +295,9 @@ class NeighbourTable:
         return hops if hops <= self.params.max_hop_count else None
 
     def mobility_views(self, now: float, grid: Grid) -> tuple[NeighbourView, ...]:
-        """Live neighbours as the mobility models take them."""
-        return tuple(r.to_view(grid) for r in self.live(now))
+        """Live neighbours as the mobility models take them (one grid per table)."""
+        if self._views is None or now >= self._views_until:
+            live = self.live(now)
+            self._views = tuple(r.to_view(grid) for r in live)
+            self._views_until = min((r.expires_at_s for r in live), default=math.inf)
+        return self._views

@@ -50,6 +50,7 @@ class PacketType(IntEnum):
     NOTIFY_SOURCE = 5
     DATA = 6
     ACK = 7
+    PHEROMONE_MAP = 8
 
 
 @dataclass(frozen=True, slots=True)

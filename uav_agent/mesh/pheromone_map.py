@@ -1,0 +1,90 @@
+"""The whole pheromone map, for the whole-map merge option (``mobility.merge: whole-map``).
+
+BS-CAP's authors merged whole maps; the paper's Hello carries only the 5 x 5 patch around the
+sender. With the option on, every node sends this packet right after each Hello.
+
+Wire layout (version 1), after the common 5-byte header; big-endian::
+
+    off  size         field
+      0     2         node_id        u16
+      2     4         send_time      u32, milliseconds of the sender's clock
+      6     1         nx             u8, cells west to east (1..255)
+      7     1         ny             u8, cells south to north (1..255)
+      8  ceil(6 nx ny / 8)  codes    6-bit values floor(v * 63), packed MSB first, row-major
+                                     from the southernmost row ([iy, ix]); padding bits zero
+
+    body = 8 + ceil(6 nx ny / 8) bytes (2708 bytes for the 60 x 60 map).
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uav_agent.mesh.packet_types import PacketType, WireFormatError, frame, unframe
+
+_NAME = "PheromoneMapShare"
+_FIXED = struct.Struct(">HIBB")
+
+
+def packed_size(n_codes: int) -> int:
+    return (6 * n_codes + 7) // 8
+
+
+def pack_codes(codes: NDArray[np.uint8]) -> bytes:
+    """6-bit codes (0..63) packed most significant bit first, zero padded."""
+    flat = np.ascontiguousarray(codes, dtype=np.uint8).reshape(-1)
+    bits = np.unpackbits(flat[:, None], axis=1)[:, 2:]  # the low 6 bits of each code
+    return np.packbits(bits.reshape(-1)).tobytes()
+
+
+def unpack_codes(data: bytes, n_codes: int) -> NDArray[np.uint8]:
+    bits = np.unpackbits(np.frombuffer(data, dtype=np.uint8))
+    used = bits[: 6 * n_codes].reshape(n_codes, 6)
+    if bits[6 * n_codes :].any():
+        raise WireFormatError(f"{_NAME}.codes: padding bits not zero")
+    weights = np.array([32, 16, 8, 4, 2, 1], dtype=np.uint8)
+    result: NDArray[np.uint8] = (used * weights).sum(axis=1).astype(np.uint8)
+    return result
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PheromoneMapShare:
+    """A node's whole map as 6-bit codes, ``codes[iy, ix]``."""
+
+    node_id: int
+    send_time_s: float
+    codes: NDArray[np.uint8]
+
+    def encode(self) -> bytes:
+        ny, nx = self.codes.shape
+        if not (1 <= nx <= 255 and 1 <= ny <= 255):
+            raise WireFormatError(f"{_NAME}.codes: shape {self.codes.shape} out of 1..255")
+        if int(self.codes.max(initial=0)) > 63:
+            raise WireFormatError(f"{_NAME}.codes: values must be 0..63")
+        if not 0 <= self.node_id <= 0xFFFF:
+            raise WireFormatError(f"{_NAME}.node_id: {self.node_id} out of range 0..65535")
+        ms = round(self.send_time_s * 1000.0)
+        if not 0 <= ms <= 0xFFFFFFFF:
+            raise WireFormatError(f"{_NAME}.send_time: {self.send_time_s} s out of range")
+        body = _FIXED.pack(self.node_id, ms, nx, ny) + pack_codes(self.codes)
+        return frame(PacketType.PHEROMONE_MAP, body)
+
+    @classmethod
+    def decode(cls, data: bytes | bytearray | memoryview) -> PheromoneMapShare:
+        body = bytes(unframe(data, PacketType.PHEROMONE_MAP))
+        if len(body) < _FIXED.size:
+            raise WireFormatError(f"{_NAME}: body of {len(body)} bytes, need {_FIXED.size}")
+        node_id, ms, nx, ny = _FIXED.unpack_from(body, 0)
+        if nx == 0 or ny == 0:
+            raise WireFormatError(f"{_NAME}.nx: empty map {nx} x {ny}")
+        n = nx * ny
+        if len(body) != _FIXED.size + packed_size(n):
+            raise WireFormatError(
+                f"{_NAME}.codes: {len(body) - _FIXED.size} bytes, need {packed_size(n)}"
+            )
+        codes = unpack_codes(body[_FIXED.size :], n).reshape(ny, nx)
+        return cls(node_id, ms / 1000.0, codes)
