@@ -50,6 +50,14 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
     bs = (float(s.world.bs_position_m[0]), float(s.world.bs_position_m[1]))
     model = s.mobility_model
     params: Any
+    # Every model takes the same collision-avoidance settings.
+    avoidance: dict[str, Any] = {
+        "avoidance_enabled": m.avoidance_enabled,
+        "avoidance_distance_m": m.avoidance_distance_m,
+        "avoidance_lookahead_s": m.avoidance_lookahead_s,
+        "avoidance_away_m": m.avoidance_away_m,
+        "avoidance_forward_m": m.avoidance_forward_m,
+    }
     if model is MobilityModel.BS_CAP:
         params = BscapParams(
             radio_range_m=s.world.radio_range_m,
@@ -66,11 +74,7 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
             whole_map_merge=m.merge is PheromoneMerge.WHOLE_MAP,
             oracle_connectivity=m.oracle_connectivity,
             return_to_bs_without_route=m.return_to_bs_without_route,
-            avoidance_enabled=m.avoidance_enabled,
-            avoidance_distance_m=m.avoidance_distance_m,
-            avoidance_lookahead_s=m.avoidance_lookahead_s,
-            avoidance_away_m=m.avoidance_away_m,
-            avoidance_forward_m=m.avoidance_forward_m,
+            **avoidance,
         )
     elif model is MobilityModel.CONCOV:
         params = ConcovParams(
@@ -80,16 +84,13 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
             edge_range_m=m.concov_edge_range_m,
             edge_gain=m.concov_edge_gain,
             lookahead_m=m.concov_lookahead_m,
-            avoidance_enabled=m.avoidance_enabled,
-            avoidance_distance_m=m.avoidance_distance_m,
-            avoidance_lookahead_s=m.avoidance_lookahead_s,
-            avoidance_away_m=m.avoidance_away_m,
-            avoidance_forward_m=m.avoidance_forward_m,
+            **avoidance,
         )
     else:
         params = RandomWaypointParams(
             acceptance_radius_m=m.acceptance_radius_m,
             pass_radius_m=m.pass_radius_m,
+            **avoidance,
         )
     h = s.hello
     return AgentParams(

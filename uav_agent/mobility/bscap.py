@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_agent.mobility.collision import AvoidanceParams, avoidance_waypoint
+from uav_agent.mobility.collision import AvoidanceParams, avoidance_decision
 from uav_agent.mobility.connectivity import (
     alpha_weight,
     local_bs_connected,
@@ -227,10 +227,9 @@ def select_waypoint(
     """
     if params.oracle_connectivity and oracle is None:
         raise ValueError("select_waypoint: oracle_connectivity needs an OracleView")
-    others = [nb for nb in neighbours if nb.node_id != own.node_id]
-    avoid = avoidance_waypoint(now, own, others, params.avoidance)
+    others, avoid = avoidance_decision(now, own, neighbours, params.avoidance)
     if avoid is not None:
-        return Decision(avoid.waypoint, Reason.AVOID_COLLISION, avoided_node=avoid.node_id)
+        return avoid
 
     grid = pheromone.grid
     cell = grid.clamp_cell(*grid.cell_of(*own.position))

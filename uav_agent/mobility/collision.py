@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from uav_agent.mobility.grid import Vec2
-from uav_agent.mobility.records import NeighbourView, OwnState
+from uav_agent.mobility.records import Decision, NeighbourView, OwnState, Reason
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,3 +89,15 @@ def avoidance_waypoint(
         own.position[1] + params.away_m * side[1] + params.forward_m * fwd[1],
     )
     return Avoidance(waypoint=wp, node_id=node_id, predicted_separation_m=sep)
+
+
+def avoidance_decision(
+    now: float, own: OwnState, neighbours: Sequence[NeighbourView], params: AvoidanceParams
+) -> tuple[list[NeighbourView], Decision | None]:
+    """The first rule of every model: the neighbours other than ``own`` and, when one is
+    predicted too close, the decision to sidestep it (None otherwise)."""
+    others = [nb for nb in neighbours if nb.node_id != own.node_id]
+    avoid = avoidance_waypoint(now, own, others, params)
+    if avoid is None:
+        return others, None
+    return others, Decision(avoid.waypoint, Reason.AVOID_COLLISION, avoided_node=avoid.node_id)

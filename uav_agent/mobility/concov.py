@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uav_agent.mobility.collision import AvoidanceParams, avoidance_waypoint
+from uav_agent.mobility.collision import AvoidanceParams, avoidance_decision
 from uav_agent.mobility.grid import Grid, Vec2
 from uav_agent.mobility.pheromone import BoolGrid, PheromoneMap
 from uav_agent.mobility.records import Decision, NeighbourView, OracleView, OwnState, Reason
@@ -154,10 +154,9 @@ class ConcovModel:
         mask: BoolGrid | None = None,
         oracle: OracleView | None = None,
     ) -> Decision:
-        others = [nb for nb in neighbours if nb.node_id != own.node_id]
-        avoid = avoidance_waypoint(now, own, others, self.params.avoidance)
+        others, avoid = avoidance_decision(now, own, neighbours, self.params.avoidance)
         if avoid is not None:
-            return Decision(avoid.waypoint, Reason.AVOID_COLLISION, avoided_node=avoid.node_id)
+            return avoid
         fx, fy = concov_heading(now, own, others, pheromone.grid, self.params)
         mag = math.hypot(fx, fy)
         look = self.params.lookahead_m

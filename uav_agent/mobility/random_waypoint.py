@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uav_agent.mobility.collision import AvoidanceParams, avoidance_waypoint
+from uav_agent.mobility.collision import AvoidanceParams, avoidance_decision
 from uav_agent.mobility.pheromone import BoolGrid, PheromoneMap
 from uav_agent.mobility.records import (
     Decision,
@@ -77,10 +77,9 @@ class RandomWaypointModel:
         mask: BoolGrid | None = None,
         oracle: OracleView | None = None,
     ) -> Decision:
-        others = [nb for nb in neighbours if nb.node_id != own.node_id]
-        avoid = avoidance_waypoint(now, own, others, self.params.avoidance)
+        _, avoid = avoidance_decision(now, own, neighbours, self.params.avoidance)
         if avoid is not None:
-            return Decision(avoid.waypoint, Reason.AVOID_COLLISION, avoided_node=avoid.node_id)
+            return avoid
         wp = own.waypoint
         if wp is not None and not waypoint_reached(
             own, wp, self.params.acceptance_radius_m, self.params.pass_radius_m
