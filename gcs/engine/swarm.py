@@ -36,6 +36,7 @@ from uav_agent.core.agent import Role, UavAgent
 from uav_agent.core.base_station import BaseStation
 from uav_agent.core.io import Frame, GoTo, Loiter, Record, Telemetry
 from uav_agent.core.params import AgentParams, agent_params_from_scenario
+from uav_agent.mobility.records import OracleView
 
 log = logging.getLogger(__name__)
 
@@ -150,6 +151,7 @@ class SwarmEngine:
         self.deadlines[0] = self.bs.get_timer()
         for i, a in enumerate(self.agents):
             self.deadlines[i + 1] = a.get_timer()
+        self.oracle_mode = bool(getattr(params.mobility_params, "oracle_connectivity", False))
         self.frames_delivered = 0
         self.frames_sent = 0
 
@@ -251,6 +253,17 @@ class SwarmEngine:
         due = np.flatnonzero(self.deadlines <= t + 1e-9)
         if due.size == 0:
             return
+        if self.oracle_mode:
+            # The named oracle option: every agent sees everyone's next waypoint (ground truth).
+            view = OracleView(
+                {
+                    a.node_id: a.waypoint
+                    for a in self.agents
+                    if a.waypoint is not None and self.alive[a.node_id]
+                }
+            )
+            for a in self.agents:
+                a.oracle = view
         outgoing: list[tuple[int, Frame]] = []
         for node in due.tolist():
             if node == 0:

@@ -56,3 +56,11 @@ def test_beta_1_5_keeps_uavs_connected_to_the_bs_longer_than_beta_0_5(seed: int)
     assert high > low, (high, low)
     # The degree follows the same way: beta = 1.5 values neighbours more.
     assert run(seed).scalars["node_degree"] > run(seed, "mobility.beta=0.5").scalars["node_degree"]
+
+
+def test_the_oracle_connectivity_rule_keeps_more_uavs_connected_than_the_local_rule() -> None:
+    # The published BS-CAP code checks a global graph of everyone's next waypoints; the
+    # local rule (the default) knows only Hellos. The oracle is the upper reference.
+    local = run(1).scalars["bs_connected"]
+    oracle = run(1, "mobility.oracle_connectivity=true").scalars["bs_connected"]
+    assert oracle > local + 10.0, (oracle, local)

@@ -25,7 +25,7 @@ from uav_agent.mesh.hello import Hello, patch_from_array
 from uav_agent.mesh.neighbours import NeighbourTable, hello_interval
 from uav_agent.mobility.grid import Cell, Vec2
 from uav_agent.mobility.pheromone import PheromoneMap
-from uav_agent.mobility.records import OwnState, Reason
+from uav_agent.mobility.records import OracleView, OwnState, Reason
 from uav_agent.mobility.registry import MobilityModel, create_mobility_model
 
 log = logging.getLogger(__name__)
@@ -58,6 +58,8 @@ class UavAgent:
         self.target_cell: Cell | None = None
         self.target_id: int | None = None
         self.counters: Counter[str] = Counter()
+        # Only for the mobility model's named oracle option, set by an engine that has it.
+        self.oracle: OracleView | None = None
         start = params.start_time_s
         self._next_pheromone = start + params.pheromone_period_s
         # A random first Hello spreads the swarm's Hellos over the period.
@@ -140,7 +142,9 @@ class UavAgent:
             self.node_id, tel.position, math.atan2(ve, vn) % (2 * math.pi), speed, self.waypoint
         )
         views = self.neighbours.mobility_views(now, self.params.grid)
-        decision = self.model.next_waypoint(now, own, views, self.pheromone, self.rng)
+        decision = self.model.next_waypoint(
+            now, own, views, self.pheromone, self.rng, oracle=self.oracle
+        )
         if decision.reason == Reason.KEEP and self.waypoint is not None:
             return
         wp = decision.waypoint
