@@ -180,9 +180,11 @@ class SwarmEngine:
             for k in range(fleet.steps + 1, steps + 1):
                 fleet.step()
                 t = k * dt
-                for v in self.vehicles:
-                    v.update(t)
                 if k % tel_every == 0:
+                    # The autopilots fly GUIDED targets: nothing of theirs needs a check
+                    # between two telemetry instants (AUTO missions are fw_sim's business).
+                    for v in self.vehicles:
+                        v.update(t)
                     self._sense_and_tell(t)
                 self._run_timers(t)
                 if k % sample_every == 0:

@@ -13,7 +13,13 @@ from collections import Counter
 from functools import lru_cache
 
 from uav_agent.mesh.hello import Hello
-from uav_agent.mesh.packet_types import PacketType, WireFormatError, peek_type
+from uav_agent.mesh.packet_types import (
+    HEADER_SIZE,
+    MAGIC,
+    PacketType,
+    WireFormatError,
+    peek_type,
+)
 from uav_agent.mesh.pheromone_map import PheromoneMapShare
 from uav_agent.mobility.pheromone import PheromoneMap, dequantise, quantise
 
@@ -36,11 +42,13 @@ MeshPacket = Hello | PheromoneMapShare
 def read_frame(data: bytes, counters: Counter[str], who: str) -> MeshPacket | None:
     """The packet in ``data``, or None (counted: ignored types, malformed frames)."""
     try:
-        kind = peek_type(data)
+        # The type byte is enough to dispatch; the (memoised) decoders check the header.
+        kind = data[2] if len(data) > HEADER_SIZE and data[0] == MAGIC else -1
         if kind == PacketType.HELLO:
             return _decode_hello(bytes(data))
         if kind == PacketType.PHEROMONE_MAP:
             return _decode_map(bytes(data))
+        peek_type(data)  # a bad header raises here: malformed, not merely ignored
         counters["frames_ignored"] += 1
         return None
     except WireFormatError as exc:

@@ -154,6 +154,7 @@ class NeighbourTable:
         "_best_seq",
         "_records",
         "_seq_raised_at_s",
+        "_view_of",
         "_views",
         "_views_until",
         "is_bs",
@@ -174,6 +175,7 @@ class NeighbourTable:
         # arrives or an entry expires: they are kept until then.
         self._views: tuple[NeighbourView, ...] | None = None
         self._views_until = -math.inf
+        self._view_of: dict[int, NeighbourView] = {}
 
     def on_hello(self, hello: Hello, now: float) -> bool:
         """Record a received Hello; True if it made a new neighbour.
@@ -192,6 +194,7 @@ class NeighbourTable:
             hello=hello, heard_at_s=now, expires_at_s=now + self.params.expiry_s
         )
         self._views = None
+        self._view_of.pop(hello.node_id, None)
         if hello.bs_seq > self._best_seq:
             self._best_seq = hello.bs_seq
             self._seq_raised_at_s = now
@@ -212,6 +215,7 @@ class NeighbourTable:
         for n in gone:
             del self._records[n]
             self._views = None
+            self._view_of.pop(n, None)
             _log.debug("node %d: neighbour %d expired at %.3f", self.own_id, n, now)
         return tuple(gone)
 
@@ -298,6 +302,12 @@ class NeighbourTable:
         """Live neighbours as the mobility models take them (one grid per table)."""
         if self._views is None or now >= self._views_until:
             live = self.live(now)
-            self._views = tuple(r.to_view(grid) for r in live)
+            views = []
+            for r in live:
+                v = self._view_of.get(r.node_id)
+                if v is None:
+                    v = self._view_of[r.node_id] = r.to_view(grid)
+                views.append(v)
+            self._views = tuple(views)
             self._views_until = min((r.expires_at_s for r in live), default=math.inf)
         return self._views
