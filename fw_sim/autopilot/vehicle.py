@@ -166,7 +166,7 @@ class SimVehicle:
 
     def set_current(self, seq: int) -> bool:
         items = self.mission_items()
-        if not 0 <= seq < max(len(items), 1) or (seq > 0 and seq >= len(items)):
+        if not 0 <= seq < len(items):
             return False
         if self.item0_is_home and seq == 0:
             seq = 1 if len(items) > 1 else 0

@@ -277,7 +277,7 @@ class VehicleEndpoint:
                 peer,
             )
         # The spec answers a set, accepted or not, with the value now held.
-        self._queue_now_all(self._param_value(name))
+        self.queue_now(self._param_value(name))
 
     # --- output -----------------------------------------------------------------------------
 
@@ -321,9 +321,6 @@ class VehicleEndpoint:
     def queue_now(self, msg: Any | None) -> None:
         if msg is not None:
             self._out.append((msg, None))
-
-    def _queue_now_all(self, msg: Any) -> None:
-        self._out.append((msg, None))
 
     def _reply(self, msg: Any, peer: Hashable) -> None:
         self._out.append((msg, peer))
