@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import re
+import warnings
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -16,6 +19,7 @@ from uav_agent.mesh.hello import (
     Hello,
     MaskAnnouncement,
     NeighbourEntry,
+    _pack_patch_checked,
     pack_patch,
     patch_from_array,
     unpack_patch,
@@ -323,3 +327,242 @@ def test_round_trip_property(h: Hello) -> None:
     data = h.encode()
     assert len(data) == h.encoded_size
     assert Hello.decode(data) == h
+
+
+# --- fast paths against the field-by-field reference codec ------------------------------
+# encode() and decode() try a one-struct-call fast path and fall back to _encode_checked /
+# _decode_checked (the Writer/Reader codec) when a cheap check fails. Whatever the input,
+# the result, or the exception and its message, must be the reference's. The strategies
+# aim at the edges: values either side of each field's limits, and single bytes of a valid
+# packet set to the values that its checks care about.
+
+
+def outcome(fn: Any) -> tuple[Any, ...]:
+    """("ok", repr of the value) or ("error", exception type, message); repr shows types."""
+    try:
+        return ("ok", repr(fn()))
+    except Exception as exc:
+        return ("error", type(exc).__name__, str(exc))
+
+
+# Bases for the edits below: every flag and "none" combination the checks look at.
+_BASES = [
+    MINIMAL,
+    FULL,
+    replace(FULL, monitoring_target=True, mask=None, neighbours=()),
+    replace(
+        MINIMAL,
+        mask=MaskAnnouncement((0, 254), MaskOrientation.EAST_WEST),
+        neighbours=(
+            NeighbourEntry(1, 0.0, 0.0, 0, False),
+            NeighbourEntry(2, 0.1, 100.0, 255, True),
+        ),
+    ),
+]
+_BYTE_VALUES = [0, 1, 2, 3, 4, 5, 6, 7, 8, 0x10, 0x27, 0x28, 0x7F, 0x80, 0xFE, 0xFF]
+
+
+@pytest.mark.parametrize("base", _BASES, ids=range(len(_BASES)))
+def test_decode_fast_path_matches_reference_for_every_single_byte_edit(base: Hello) -> None:
+    packet = base.encode()
+    for offset in range(len(packet)):
+        for value in _BYTE_VALUES:
+            data = bytearray(packet)
+            data[offset] = value
+            for buf in (bytes(data), data):
+                fast = outcome(functools.partial(Hello.decode, buf))
+                assert fast == outcome(functools.partial(Hello._decode_checked, buf)), (
+                    offset,
+                    value,
+                )
+
+
+@st.composite
+def _edited_packets(draw: st.DrawFn) -> bytes:
+    """A valid packet with a few bytes changed."""
+    data = bytearray(draw(st.sampled_from(_BASES) | hellos).encode())
+    for _ in range(draw(st.integers(1, 3))):
+        offset = draw(st.integers(0, len(data) - 1))
+        data[offset] = draw(st.sampled_from(_BYTE_VALUES) | st.integers(0, 255))
+    return bytes(data)
+
+
+def _behind_header(body: bytes) -> bytes:
+    return PacketHeader(PacketType.HELLO, len(body)).encode() + body
+
+
+@settings(max_examples=1000, deadline=None)
+@given(
+    st.one_of(
+        _edited_packets(),
+        hellos.map(lambda h: h.encode()),
+        st.binary(max_size=120),
+        st.binary(min_size=40, max_size=100).map(_behind_header),
+    ),
+    st.sampled_from([bytes, bytearray, memoryview]),
+)
+def test_decode_fast_path_matches_reference(data: bytes, kind: Any) -> None:
+    buf = kind(data)
+    assert outcome(lambda: Hello.decode(buf)) == outcome(lambda: Hello._decode_checked(buf))
+
+
+# Values at, just inside and just past each field's limits, and of the wrong kind.
+_ODD: list[Any] = [None, True, 2.5, np.uint8(7), np.int64(7), np.float64(1.5), math.nan, "1"]
+_U8: list[Any] = [0, 254, 255, 256, -1, np.uint8(255)]
+_U16: list[Any] = [0, 65535, 65536, -1, np.uint16(65535)]
+_CELLS: list[Any] = [None, (0, 0), (254, 254), (255, 0), (0, 255), (255, 255), (-1, 3)]
+_CELLS += [(3, 256), (2.0, 3), (np.uint8(4), 5), (1, 2, 3), (1,)]
+_ENERGIES: list[Any] = [0.0, -0.0, 100.0, 100.004, 100.005, 100.006, -0.004, -0.005, -0.006]
+_ENERGIES += [1e300, math.inf, math.nan, 50, np.float64(50.0), np.float32(3e38), None]
+_FIELD_EDGES: dict[str, list[Any]] = {
+    "node_id": _U16 + _ODD,
+    "send_time_s": [
+        *(0.0, -0.0, -0.0004, -0.0005, -0.0006, 4294967.295, 4294967.2955, 4294967.296),
+        *(math.inf, -math.inf, 10**20, 10**400, np.float32(1.5), np.float32(3e38), *_ODD),
+    ],
+    "position": [(21474836.47, 0.0), (21474836.475, 0.0), (-21474836.48, 0.0), (0.0, 1e300)]
+    + [(-21474836.485, 0.0), (0, 0), (np.float64(2.5), 1.0), (1.0, math.inf), (1.0,)]
+    + [(v, 0.0) for v in _ODD],
+    "velocity": [(327.67, 0.0), (327.675, 0.0), (-327.68, 0.0), (-327.685, 0.0), (0.0, 327.68)]
+    + [(-327.6849, 0.0), (np.float32(1.0), 0.0), (0.0, math.nan)]
+    + [(v, 0.0) for v in _ODD],
+    "patch_centre_cell": _CELLS,
+    "hop_count": [None, 0, 254, 255, 256, -1, np.uint8(3), *_ODD],
+    "energy_pct": _ENERGIES + _ODD,
+    "il": _U8 + _ODD,
+    "next_waypoint_cell": _CELLS,
+    "mask": [None, MaskAnnouncement((1, 1), 3)]  # type: ignore[arg-type]  # 3: no orientation
+    + [MaskAnnouncement(c, o) for c in _CELLS for o in MaskOrientation],
+    "monitoring_target": [True, False, 0, 2, None],
+    "bs_seq": [0, 2**32 - 1, 2**32, -1, np.uint32(5), *_ODD],
+    "neighbours": [(NeighbourEntry(1, 1.0, 1.0, 1, True),) * n for n in (0, 1, 255, 256)],
+}
+_ENTRY_EDGES: dict[str, list[Any]] = {
+    "node_id": _U16 + _ODD,
+    "llt_s": [0.0, 6553.5, 6553.54, 6553.55, -0.04, -0.05, math.inf, *_ODD],
+    "energy_pct": _ENERGIES + _ODD,
+    "il": _U8 + _ODD,
+    "link_active": [True, False, 0, 2, None],
+}
+_CODE_EDGES = [63, 64, 255, 256, -1, 1.0, True, np.uint8(63), np.int64(64), None]
+
+
+def _patch_variants() -> list[Any]:
+    codes = list(range(25))
+    out: list[Any] = [tuple(codes[:24]), (*codes, 0), codes, np.array(codes, dtype=np.uint8)]
+    out.append(np.array(codes, dtype=np.int64))
+    for k in (0, 12, 24):
+        for v in _CODE_EDGES:
+            out.append(tuple(v if j == k else c for j, c in enumerate(codes)))
+    return out
+
+
+def _edge_hellos(base: Hello) -> list[Hello]:
+    """``base`` with one field (or one neighbour-entry field, or the patch) at each edge."""
+    out = [replace(base, **{name: v}) for name, values in _FIELD_EDGES.items() for v in values]
+    out += [replace(base, patch=p) for p in _patch_variants()]
+    entry = NeighbourEntry(9, 12.3, 45.67, 8, True)
+    for name, values in _ENTRY_EDGES.items():
+        out += [replace(base, neighbours=(entry, replace(entry, **{name: v}))) for v in values]
+    return out
+
+
+@pytest.mark.parametrize("base", _BASES, ids=range(len(_BASES)))
+def test_encode_fast_path_matches_reference_at_every_edge(base: Hello) -> None:
+    for h in _edge_hellos(base):
+        _check_encode_against_reference(h)
+
+
+def _check_encode_against_reference(h: Hello) -> None:
+    with warnings.catch_warnings(record=True) as reference_warnings:
+        warnings.simplefilter("always")
+        reference = outcome(h._encode_checked)
+    with warnings.catch_warnings(record=True) as encode_warnings:
+        warnings.simplefilter("always")
+        assert outcome(h.encode) == reference, h
+    # e.g. numpy's overflow warning for a float32 field: once, not once per path tried
+    assert [str(w.message) for w in encode_warnings] == [
+        str(w.message) for w in reference_warnings
+    ], h
+    try:
+        fast = h._encode_fast()
+    except Exception:
+        fast = None
+    if fast is not None:  # the fast path only ever returns the reference's bytes
+        assert reference == ("ok", repr(fast)), h
+
+
+@st.composite
+def _nearly_valid_hellos(draw: st.DrawFn) -> Hello:
+    """A valid Hello with one to three fields set to edge values."""
+    h = draw(hellos)
+    for name in draw(st.lists(st.sampled_from(sorted(_FIELD_EDGES)), min_size=1, max_size=3)):
+        h = replace(h, **{name: draw(st.sampled_from(_FIELD_EDGES[name]))})
+    return h
+
+
+@settings(max_examples=500, deadline=None)
+@given(_nearly_valid_hellos())
+def test_encode_fast_path_matches_reference(h: Hello) -> None:
+    _check_encode_against_reference(h)
+
+
+@st.composite
+def _patches(draw: st.DrawFn) -> Any:
+    codes: list[Any] = draw(st.lists(st.integers(0, 63), min_size=25, max_size=25))
+    for _ in range(draw(st.integers(0, 2))):
+        codes[draw(st.integers(0, 24))] = draw(st.sampled_from(_CODE_EDGES))
+    kind = draw(st.sampled_from(["tuple", "list", "short", "uint8", "int64", "float64"]))
+    if kind in ("tuple", "list", "short"):
+        return {"tuple": tuple(codes), "list": codes, "short": tuple(codes[:24])}[kind]
+    try:
+        return np.array(codes, dtype=kind)
+    except (TypeError, ValueError, OverflowError):
+        return tuple(codes)
+
+
+@settings(max_examples=1000, deadline=None)
+@given(_patches())
+def test_patch_helpers_match_reference(codes: Any) -> None:
+    assert outcome(lambda: pack_patch(codes)) == outcome(lambda: _pack_patch_checked(codes))
+
+    def reference_array() -> Any:
+        return np.array(codes, dtype=np.uint8).reshape(5, 5)
+
+    def array_outcome(fn: Any) -> tuple[Any, ...]:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")  # numpy's cast warnings, say, must match too
+            try:
+                a = fn()
+            except Exception as exc:
+                return ("error", type(exc).__name__, str(exc), [str(w.message) for w in caught])
+        flags = (a.flags.writeable, a.flags.c_contiguous)
+        return ("ok", a.dtype, a.shape, a.tobytes(), flags, [str(w.message) for w in caught])
+
+    h = replace(MINIMAL, patch=codes)
+    assert array_outcome(h.patch_array) == array_outcome(reference_array)
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.binary(min_size=0, max_size=22) | st.binary(min_size=19, max_size=19))
+def test_unpack_patch_matches_reference(data: bytes) -> None:
+    def reference() -> tuple[int, ...]:
+        acc = int.from_bytes(data, "big")
+        if acc & 0b11:
+            raise WireFormatError("Hello.patch: padding bits not zero")
+        acc >>= 2
+        return tuple((acc >> (6 * (24 - k))) & 0x3F for k in range(25))
+
+    assert outcome(lambda: unpack_patch(data)) == outcome(reference)
+
+
+@pytest.mark.parametrize(
+    "dtype", [np.uint8, np.int8, np.int64, np.uint64, np.float64, np.bool_, object]
+)
+def test_patch_from_array_matches_reference(dtype: Any) -> None:
+    rng = np.random.default_rng(5)
+    arr = rng.integers(0, 64, (5, 5)).astype(dtype)
+    for a in (arr, arr.T, np.zeros_like(arr)):
+        ref = tuple(int(v) for v in a.ravel())
+        got = patch_from_array(a)
+        assert got == ref and [type(v) for v in got] == [type(v) for v in ref]

@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import math
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from uav_agent.mobility.grid import Grid
 from uav_agent.mobility.mask import (
@@ -248,3 +254,215 @@ def test_orientation_perpendicular_to_route() -> None:
     # A route running north-south gets a mask whose long side runs east-west.
     assert orientation_for_route((3000.0, 0.0), (3100.0, 900.0)) == MaskOrientation.EAST_WEST
     assert orientation_for_route((0.0, 0.0), (900.0, 100.0)) == MaskOrientation.NORTH_SOUTH
+
+
+# --- fast paths against a straightforward reference -------------------------------------
+# evaporate_and_diffuse, extract_patch and merge_patch run vectorised fast paths; these
+# per-cell Python versions spell out the same IEEE operations in the same order (Python
+# floats are doubles), so the maps must agree bit for bit, edges and off-map cells included.
+
+Ref = list[list[float]]
+
+
+def ref_at(p: Ref, ix: int, iy: int) -> float:
+    """Zero padding: cells off the map read 0.0."""
+    return p[iy][ix] if 0 <= iy < len(p) and 0 <= ix < len(p[0]) else 0.0
+
+
+def ref_step(p: Ref, e: float, d: float) -> Ref:
+    """P <- (1-E)((1-D) P + (D/8) sum8(P)), sum8 = 3 x 3 box sum (rows first) minus centre."""
+    ny, nx = len(p), len(p[0])
+
+    def row_sum(ix: int, iy: int) -> float:
+        return (ref_at(p, ix - 1, iy) + ref_at(p, ix, iy)) + ref_at(p, ix + 1, iy)
+
+    out = []
+    for iy in range(ny):
+        line = []
+        for ix in range(nx):
+            box = (row_sum(ix, iy - 1) + row_sum(ix, iy)) + row_sum(ix, iy + 1)
+            line.append((1.0 - e) * ((1.0 - d) * p[iy][ix] + (d / 8.0) * (box - p[iy][ix])))
+        out.append(line)
+    return out
+
+
+def ref_extract(p: Ref, centre: tuple[int, int]) -> list[list[int]]:
+    cx, cy = centre
+    return [
+        [
+            math.floor(min(max(ref_at(p, cx + dx, cy + dy), 0.0), 1.0) * 63 + 1e-9)
+            for dx in range(-2, 3)
+        ]
+        for dy in range(-2, 3)
+    ]
+
+
+def ref_merge(p: Ref, centre: tuple[int, int], codes: list[list[int]]) -> None:
+    cx, cy = centre
+    for dy in range(-2, 3):
+        for dx in range(-2, 3):
+            ix, iy = cx + dx, cy + dy
+            if 0 <= iy < len(p) and 0 <= ix < len(p[0]):
+                p[iy][ix] = max(p[iy][ix], codes[dy + 2][dx + 2] / 63)
+
+
+def ref_deposit(p: Ref, cell: tuple[int, int]) -> None:
+    ix, iy = cell
+    if 0 <= iy < len(p) and 0 <= ix < len(p[0]):
+        p[iy][ix] = 1.0
+
+
+def assert_bitwise_equal(actual: np.ndarray, expected: Ref | np.ndarray) -> None:
+    want = np.array(expected, dtype=np.float64)
+    assert actual.dtype == np.float64 and actual.shape == want.shape
+    assert actual.tobytes() == want.tobytes()
+
+
+def random_values(rng: np.random.Generator, ny: int, nx: int) -> np.ndarray:
+    """Values in [0, 1] with exact 0s and 1s, and values on and just below code boundaries."""
+    values = rng.random((ny, nx)) ** rng.choice([1.0, 4.0, 30.0])
+    pick = rng.random((ny, nx))
+    k = rng.integers(0, 64, (ny, nx)) / 63
+    values = np.where(pick < 0.1, 0.0, values)
+    values = np.where((pick >= 0.1) & (pick < 0.2), 1.0, values)
+    values = np.where((pick >= 0.2) & (pick < 0.3), k, values)
+    return np.where((pick >= 0.3) & (pick < 0.4), np.nextafter(k, 0.0), values)
+
+
+def run_against_reference(
+    rng: np.random.Generator, nx: int, ny: int, e: float, d: float, n_ops: int
+) -> None:
+    values = random_values(rng, ny, nx)
+    m = PheromoneMap(Grid(nx * 100.0, ny * 100.0, 100.0), evaporation=e, diffusion=d, values=values)
+    ref: Ref = values.tolist()
+    for _ in range(n_ops):
+        op = rng.integers(0, 5)
+        cell = (int(rng.integers(-4, nx + 4)), int(rng.integers(-4, ny + 4)))  # off-map too
+        if op == 0:
+            m.evaporate_and_diffuse()
+            ref = ref_step(ref, e, d)
+        elif op == 1:
+            m.evaporate_and_diffuse(cell)
+            ref = ref_step(ref, e, d)
+            ref_deposit(ref, cell)
+        elif op == 2:
+            m.deposit(cell)
+            ref_deposit(ref, cell)
+        elif op == 3:
+            patch = m.extract_patch(cell)
+            assert patch.dtype == np.uint8 and patch.shape == (5, 5)
+            assert patch.tolist() == ref_extract(ref, cell)
+        else:
+            codes = rng.integers(0, 64, (5, 5))
+            codes[rng.random((5, 5)) < 0.3] = 0
+            arr = codes.astype(np.uint8) if rng.random() < 0.8 else codes  # uint8 or int64
+            m.merge_patch(cell, arr)
+            ref_merge(ref, cell, codes.tolist())
+        assert_bitwise_equal(m.values, ref)
+
+
+rates = st.sampled_from([0.0, 0.006, 0.1, 0.5, 1.0]) | st.floats(0.0, 1.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    nx=st.integers(1, 9),
+    ny=st.integers(1, 9),
+    e=rates,
+    d=rates,
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_fast_paths_match_reference_on_small_maps(
+    nx: int, ny: int, e: float, d: float, seed: int
+) -> None:
+    run_against_reference(np.random.default_rng(seed), nx, ny, e, d, n_ops=30)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_fast_paths_match_reference_on_the_default_map(seed: int) -> None:
+    run_against_reference(np.random.default_rng(seed), 60, 60, 0.006, 0.006, n_ops=40)
+
+
+def test_extract_and_merge_at_every_edge_position_match_reference() -> None:
+    rng = np.random.default_rng(3)
+    nx, ny = 8, 7
+    values = random_values(rng, ny, nx)
+    for cx in range(-3, nx + 3):
+        for cy in range(-3, ny + 3):
+            m = PheromoneMap(Grid(nx * 100.0, ny * 100.0, 100.0), values=values)
+            ref: Ref = values.tolist()
+            assert m.extract_patch((cx, cy)).tolist() == ref_extract(ref, (cx, cy))
+            codes = rng.integers(0, 64, (5, 5))
+            m.merge_patch((cx, cy), codes.astype(np.uint8))
+            ref_merge(ref, (cx, cy), codes.tolist())
+            assert_bitwise_equal(m.values, ref)
+
+
+def test_numpy_integer_centres_take_the_general_path() -> None:
+    rng = np.random.default_rng(4)
+    values = random_values(rng, 60, 60)
+    centres: list[Any] = [(np.int64(30), np.int64(30)), (np.int32(1), 58), (np.uint8(3), 4)]
+    for centre in centres:
+        m = PheromoneMap(Grid(), values=values)
+        ref: Ref = values.tolist()
+        cell = (int(centre[0]), int(centre[1]))
+        assert m.extract_patch(centre).tolist() == ref_extract(ref, cell)
+        codes = rng.integers(0, 64, (5, 5))
+        m.merge_patch(centre, codes.astype(np.uint8))
+        ref_merge(ref, cell, codes.tolist())
+        assert_bitwise_equal(m.values, ref)
+
+
+def test_merge_patch_range_check_covers_the_off_map_part() -> None:
+    m = PheromoneMap(Grid())
+    codes = np.zeros((5, 5), dtype=np.uint8)
+    codes[0, 0] = 64  # cell (-2, -2) of a patch centred on (0, 0): off the map
+    with pytest.raises(ValueError, match=r"^merge_patch: codes must lie in 0\.\.63$"):
+        m.merge_patch((0, 0), codes)
+    with pytest.raises(ValueError, match=r"^merge_patch: codes must lie in 0\.\.63$"):
+        m.merge_patch((-10, -10), codes)  # entirely off the map: still checked
+    assert m.values.sum() == 0.0
+
+
+def test_evaporate_makes_a_new_array_and_maps_share_no_state() -> None:
+    rng = np.random.default_rng(6)
+    va, vb = random_values(rng, 60, 60), random_values(rng, 60, 60)
+    a, b = PheromoneMap(Grid(), values=va), PheromoneMap(Grid(), values=vb)
+    small_map = PheromoneMap(Grid(300.0, 200.0, 100.0), values=random_values(rng, 2, 3))
+    ref_small: Ref = small_map.values.tolist()
+    before = a.values
+    ref_a: Ref = va.tolist()
+    ref_b: Ref = vb.tolist()
+    for _ in range(3):  # interleaved, and with another shape in between
+        a.evaporate_and_diffuse((5, 5))
+        small_map.evaporate_and_diffuse()
+        b.evaporate_and_diffuse()
+        ref_a = ref_step(ref_a, 0.006, 0.006)
+        ref_deposit(ref_a, (5, 5))
+        ref_b = ref_step(ref_b, 0.006, 0.006)
+        ref_small = ref_step(ref_small, 0.006, 0.006)
+    assert_bitwise_equal(before, va)  # the old view still shows the old map
+    assert a.values.flags.c_contiguous and not np.shares_memory(a.values, b.values)
+    assert_bitwise_equal(a.values, ref_a)
+    assert_bitwise_equal(b.values, ref_b)
+    assert_bitwise_equal(small_map.values, ref_small)
+
+
+def test_maps_stepped_on_several_threads_match_reference() -> None:
+    rng = np.random.default_rng(7)
+    starts = [random_values(rng, 60, 60) for _ in range(4)]
+
+    def run(values: np.ndarray) -> np.ndarray:
+        m = PheromoneMap(Grid(), values=values)
+        for _ in range(20):
+            m.evaporate_and_diffuse((30, 30))
+        return np.array(m.values)
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        results = list(pool.map(run, starts))
+    for values, got in zip(starts, results, strict=True):
+        ref: Ref = values.tolist()
+        for _ in range(20):
+            ref = ref_step(ref, 0.006, 0.006)
+            ref_deposit(ref, (30, 30))
+        assert_bitwise_equal(got, ref)

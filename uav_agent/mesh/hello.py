@@ -39,11 +39,20 @@ row first, west to east within a row (the ``[iy, ix]`` convention): code ``k`` a
 Encoding is canonical: every byte string that decodes re-encodes to itself (reserved bits
 and unused fields must be zero or the "none" value). Decoding bad bytes raises only
 :class:`~uav_agent.mesh.packet_types.WireFormatError`.
+
+Speed: the engine encodes and decodes Hellos by the hundred thousand, so ``encode`` and
+``decode`` first try the whole packet in one ``struct`` call checked by plain comparisons;
+on any doubt they hand over to the field-by-field codec (``_encode_checked`` /
+``_decode_checked``), which is the reference and words every error. The tests hold the two
+paths to the same bytes, values and messages.
 """
 
 from __future__ import annotations
 
+import math
 import operator
+import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +61,8 @@ from numpy.typing import NDArray
 from uav_agent.mesh.codec import Reader, Writer, fixed_point
 from uav_agent.mesh.packet_types import (
     HEADER_SIZE,
+    MAGIC,
+    WIRE_VERSION,
     PacketType,
     WireFormatError,
     frame,
@@ -74,6 +85,45 @@ _FLAG_MASK_NORTH_SOUTH = 0x02
 _FLAG_TARGET = 0x04
 _FLAG_LINK_ACTIVE = 0x01
 _NAME = "Hello"
+
+# Fast paths (see the module docstring): the fast path returns only what the checked path
+# would, and returns None (or raises, for encode) whenever it has any doubt.
+_FIXED_FORMAT = ">BBBH" + "HIiihhBBBB19sBHBBBBIB"  # header, then body offsets 0..52
+_ENTRY_FORMAT = "HHHBB"
+_FIXED_PACKET = struct.Struct(_FIXED_FORMAT)
+_ENTRY = struct.Struct(">" + _ENTRY_FORMAT)
+_PACKETS: dict[int, struct.Struct] = {}  # whole-packet layout by neighbour count
+_HELLO_TYPE = int(PacketType.HELLO)
+_FLAGS_KNOWN = _FLAG_MASK | _FLAG_MASK_NORTH_SOUTH | _FLAG_TARGET
+_isfinite = math.isfinite
+_PLAIN_NUMBERS = frozenset((float, int))
+_UINT8 = np.dtype(np.uint8)
+
+
+def _swar_steps() -> tuple[tuple[tuple[int, int, int], ...], tuple[tuple[int, int, int], ...]]:
+    """Bit operations on one Python int that pack 6-bit codes held one per byte back to
+    back (MSB first, as the patch field wants them), and the ones that undo that.
+
+    Packing step ``s`` (1..5) works on lanes of ``2**(s + 3)`` bits: two halves of
+    ``h = 2**(s + 2)`` bits, each holding ``f = 3 * 2**s`` bits of codes at its bottom. Every
+    high half moves right by ``h - f = 2**s``, against its low half, so that the lane holds
+    ``2 f`` bits of codes at its bottom (the next step's ``f``). Unpacking runs the
+    steps backwards, moving the top ``f`` of a lane's ``2 f`` bits up by the same shift.
+    Each step is ``(shift, high mask, low mask)``; the masks span 256 bits (32 code bytes).
+    """
+    pack, unpack = [], []
+    for s in range(1, 6):
+        lane, half, f = 2 ** (s + 3), 2 ** (s + 2), 3 * 2**s
+        lanes = range(256 // lane)
+        halves = sum(((1 << half) - 1) << (k * lane) for k in lanes)
+        low_f = sum(((1 << f) - 1) << (k * lane) for k in lanes)
+        pack.append((half - f, halves << half, halves))
+        unpack.append((half - f, low_f << f, low_f))
+    return tuple(pack), tuple(unpack[::-1])
+
+
+_PACK_STEPS, _UNPACK_STEPS = _swar_steps()
+_CODE_HIGH_BITS = int.from_bytes(b"\xc0" * PATCH_CELLS, "big")  # set in a byte iff code > 63
 
 
 @dataclass(frozen=True, slots=True)
@@ -152,11 +202,148 @@ class Hello:
         return self.size_for(len(self.neighbours))
 
     def patch_array(self) -> NDArray[np.uint8]:
-        """The patch as a 5 x 5 array of codes indexed ``[dy + 2, dx + 2]``."""
-        return np.array(self.patch, dtype=np.uint8).reshape(5, 5)
+        """The patch as a 5 x 5 array of codes indexed ``[dy + 2, dx + 2]`` (a new array)."""
+        patch = self.patch
+        if type(patch) is tuple and len(patch) == PATCH_CELLS:
+            try:  # bytearray takes exactly the ints 0..255, and is writable
+                codes = bytearray(patch)
+            except (TypeError, ValueError):
+                pass  # not all codes fit a byte: let numpy raise or convert as it does
+            else:
+                return np.ndarray((5, 5), _UINT8, codes)
+        return np.array(patch, dtype=np.uint8).reshape(5, 5)
 
     def encode(self) -> bytes:
         """The whole packet (header + body). Raises WireFormatError for unencodable values."""
+        try:
+            data = self._encode_fast()
+        except Exception:  # anything unexpected: the checked path raises the right error
+            data = None
+        return self._encode_checked() if data is None else data
+
+    def _encode_fast(self) -> bytes | None:
+        """:meth:`_encode_checked`'s bytes in one struct call, or None when a check fails.
+
+        Every check of the field-by-field path is here, as a comparison (struct.pack itself
+        rejects non-integers and out-of-range integers, with struct.error). Quantities must
+        be Python floats or ints (anything else, numpy scalars included, takes the checked
+        path), so the arithmetic here is plain float arithmetic: no numpy warnings twice.
+        """
+        position, velocity = self.position, self.velocity
+        send_time_s, energy_pct = self.send_time_s, self.energy_pct
+        pos_e, pos_n, vel_e, vel_n = position[0], position[1], velocity[0], velocity[1]
+        plain = _PLAIN_NUMBERS
+        if not (
+            type(send_time_s) in plain
+            and type(energy_pct) in plain
+            and type(pos_e) in plain
+            and type(pos_n) in plain
+            and type(vel_e) in plain
+            and type(vel_n) in plain
+        ):
+            return None
+        send_time = send_time_s * 1000.0
+        pos_e, pos_n, vel_e, vel_n = pos_e * 100.0, pos_n * 100.0, vel_e * 100.0, vel_n * 100.0
+        energy_scaled = energy_pct * 100.0
+        # A sum of finite floats is finite or inf (then a range check would fail anyway).
+        if not _isfinite(send_time + pos_e + pos_n + vel_e + vel_n + energy_scaled):
+            return None
+        energy = round(energy_scaled)
+        if not 0 <= energy <= 10000:
+            return None
+        hop = self.hop_count
+        if hop is None:
+            hop = HOP_INFINITE
+        elif not 0 <= hop < HOP_INFINITE:
+            return None
+        next_wp = self.next_waypoint_cell
+        if next_wp is None:
+            wp_x = wp_y = CELL_NONE
+        else:
+            wp_x, wp_y = next_wp
+            if not (0 <= wp_x < CELL_NONE and 0 <= wp_y < CELL_NONE):
+                return None
+        centre = self.patch_centre_cell
+        if centre is None:
+            c_x = c_y = CELL_NONE
+        else:
+            c_x, c_y = centre
+            if not (0 <= c_x < CELL_NONE and 0 <= c_y < CELL_NONE):
+                return None
+        flags = 0
+        if self.monitoring_target:
+            if next_wp is None:
+                return None
+            flags = _FLAG_TARGET
+        mask = self.mask
+        mask_cell = None
+        if mask is not None:
+            flags |= _FLAG_MASK
+            if mask.orientation == MaskOrientation.NORTH_SOUTH:
+                flags |= _FLAG_MASK_NORTH_SOUTH
+            mask_cell = mask.centre_cell
+        if mask_cell is None:
+            m_x = m_y = CELL_NONE
+        else:
+            m_x, m_y = mask_cell
+            if not (0 <= m_x < CELL_NONE and 0 <= m_y < CELL_NONE):
+                return None
+        patch = _pack_codes(self.patch)
+        if patch is None:
+            return None
+        neighbours = self.neighbours
+        count = len(neighbours)
+        if count > 0xFF:
+            return None
+        fields = [
+            MAGIC,
+            WIRE_VERSION,
+            _HELLO_TYPE,
+            FIXED_BODY_SIZE + NEIGHBOUR_ENTRY_SIZE * count,
+            self.node_id,
+            round(send_time),
+            round(pos_e),
+            round(pos_n),
+            round(vel_e),
+            round(vel_n),
+            wp_x,
+            wp_y,
+            c_x,
+            c_y,
+            patch,
+            hop,
+            energy,
+            self.il,
+            flags,
+            m_x,
+            m_y,
+            self.bs_seq,
+            count,
+        ]
+        for nb in neighbours:
+            llt_s, nb_energy_pct = nb.llt_s, nb.energy_pct
+            if type(llt_s) not in plain or type(nb_energy_pct) not in plain:
+                return None
+            llt, nb_energy_scaled = llt_s * 10.0, nb_energy_pct * 100.0
+            if not _isfinite(llt + nb_energy_scaled):
+                return None
+            nb_energy = round(nb_energy_scaled)
+            if not 0 <= nb_energy <= 10000:
+                return None
+            fields += (
+                nb.node_id,
+                round(llt),
+                nb_energy,
+                nb.il,
+                _FLAG_LINK_ACTIVE if nb.link_active else 0,
+            )
+        layout = _PACKETS.get(count)
+        if layout is None:
+            layout = _PACKETS[count] = struct.Struct(_FIXED_FORMAT + _ENTRY_FORMAT * count)
+        return layout.pack(*fields)
+
+    def _encode_checked(self) -> bytes:
+        """The reference encoder: field by field, each range-checked, naming the field."""
         w = Writer(_NAME)
         w.u16(self.node_id, "node_id")
         w.u32(fixed_point(self.send_time_s, 1000.0, _NAME, "send_time"), "send_time")
@@ -198,6 +385,106 @@ class Hello:
     @classmethod
     def decode(cls, data: bytes | bytearray | memoryview) -> Hello:
         """Parse a whole packet. Raises only WireFormatError."""
+        if type(data) is bytes or type(data) is bytearray:
+            hello = cls._decode_fast(data)
+            if hello is not None:
+                return hello
+        return cls._decode_checked(data)
+
+    @classmethod
+    def _decode_fast(cls, data: bytes | bytearray) -> Hello | None:
+        """:meth:`_decode_checked`'s Hello from one struct call, or None if any check fails
+        (the checked path then names the problem)."""
+        size = len(data)
+        if size < HEADER_SIZE + FIXED_BODY_SIZE:
+            return None
+        (
+            magic,
+            version,
+            packet_type,
+            body_length,
+            node_id,
+            send_time,
+            pos_e,
+            pos_n,
+            vel_e,
+            vel_n,
+            wp_x,
+            wp_y,
+            c_x,
+            c_y,
+            packed_patch,
+            hop,
+            energy,
+            il,
+            flags,
+            m_x,
+            m_y,
+            bs_seq,
+            count,
+        ) = _FIXED_PACKET.unpack_from(data)
+        if (
+            magic != MAGIC
+            or version != WIRE_VERSION
+            or packet_type != _HELLO_TYPE
+            or body_length != size - HEADER_SIZE
+            or body_length != FIXED_BODY_SIZE + NEIGHBOUR_ENTRY_SIZE * count
+            or energy > 10000
+            or flags & ~_FLAGS_KNOWN
+            or c_x == CELL_NONE
+            or c_y == CELL_NONE
+        ):
+            return None
+        next_wp: Cell | None = None
+        if wp_x != CELL_NONE and wp_y != CELL_NONE:
+            next_wp = (wp_x, wp_y)
+        elif wp_x != wp_y or flags & _FLAG_TARGET:  # half none, or a target without a cell
+            return None
+        mask: MaskAnnouncement | None = None
+        if flags & _FLAG_MASK:
+            if m_x == CELL_NONE or m_y == CELL_NONE:
+                return None
+            orientation = (
+                MaskOrientation.NORTH_SOUTH
+                if flags & _FLAG_MASK_NORTH_SOUTH
+                else MaskOrientation.EAST_WEST
+            )
+            mask = MaskAnnouncement((m_x, m_y), orientation)
+        elif m_x != CELL_NONE or m_y != CELL_NONE or flags & _FLAG_MASK_NORTH_SOUTH:
+            return None
+        patch = _unpack_codes(packed_patch)
+        if patch is None:
+            return None
+        entries = []
+        if count:
+            for nb_id, llt, nb_energy, nb_il, nb_flags in _ENTRY.iter_unpack(
+                data[HEADER_SIZE + FIXED_BODY_SIZE :]
+            ):
+                if nb_energy > 10000 or nb_flags & ~_FLAG_LINK_ACTIVE:
+                    return None
+                entries.append(
+                    NeighbourEntry(nb_id, llt / 10.0, nb_energy / 100.0, nb_il, nb_flags == 1)
+                )
+        return cls(
+            node_id=node_id,
+            send_time_s=send_time / 1000.0,
+            position=(pos_e / 100.0, pos_n / 100.0),
+            velocity=(vel_e / 100.0, vel_n / 100.0),
+            patch_centre_cell=(c_x, c_y),
+            patch=patch,
+            hop_count=None if hop == HOP_INFINITE else hop,
+            energy_pct=energy / 100.0,
+            il=il,
+            next_waypoint_cell=next_wp,
+            mask=mask,
+            neighbours=tuple(entries),
+            monitoring_target=(flags & _FLAG_TARGET) != 0,
+            bs_seq=bs_seq,
+        )
+
+    @classmethod
+    def _decode_checked(cls, data: bytes | bytearray | memoryview) -> Hello:
+        """The reference decoder: field by field, raising WireFormatError naming the field."""
         r = Reader(unframe(data, PacketType.HELLO), _NAME)
         node_id = r.u16("node_id")
         send_time_s = r.u32("send_time") / 1000.0
@@ -268,11 +555,65 @@ def patch_from_array(codes: NDArray[np.integer]) -> tuple[int, ...]:
     arr = np.asarray(codes)
     if arr.shape != (5, 5):
         raise ValueError(f"patch_from_array: shape {arr.shape} != (5, 5)")
+    if arr.dtype.kind in "iu":  # tolist() gives the same Python ints as int() on each
+        return tuple(arr.ravel().tolist())
     return tuple(int(v) for v in arr.ravel())
 
 
 def pack_patch(codes: tuple[int, ...]) -> bytes:
     """25 six-bit codes, MSB first, into 19 bytes (the last 2 bits zero)."""
+    packed = _pack_codes(codes)
+    return _pack_patch_checked(codes) if packed is None else packed
+
+
+def unpack_patch(data: bytes) -> tuple[int, ...]:
+    """Inverse of :func:`pack_patch`; raises WireFormatError if the pad bits are set."""
+    acc = int.from_bytes(data, "big")
+    if acc & 0b11:
+        raise WireFormatError(f"{_NAME}.patch: padding bits not zero")
+    if len(data) == PATCH_BYTES:
+        return _codes_of(acc >> 2)
+    # Another length: the low 150 bits, as ever (the bit tricks assume nothing above them).
+    acc >>= 2
+    return tuple((acc >> (6 * (PATCH_CELLS - 1 - k))) & 0x3F for k in range(PATCH_CELLS))
+
+
+def _pack_codes(codes: Sequence[int]) -> bytes | None:
+    """:func:`pack_patch` without its error messages: None for anything it would reject.
+
+    ``bytes()`` converts exactly what ``operator.index`` accepts (for a tuple or list; other
+    sequences, such as arrays, are left to the checked path), and an int of those bytes has a
+    top bit set in some byte iff a code exceeds 63; the SWAR steps then pack it.
+    """
+    if (type(codes) is not tuple and type(codes) is not list) or len(codes) != PATCH_CELLS:
+        return None
+    try:
+        one_per_byte = bytes(codes)
+    except (TypeError, ValueError):
+        return None
+    acc = int.from_bytes(one_per_byte, "big")
+    if acc & _CODE_HIGH_BITS:
+        return None
+    for shift, high, low in _PACK_STEPS:
+        acc = ((acc & high) >> shift) | (acc & low)
+    return (acc << 2).to_bytes(PATCH_BYTES, "big")
+
+
+def _unpack_codes(data: bytes) -> tuple[int, ...] | None:
+    """The 25 codes in a 19-byte patch field, or None if its two padding bits are set."""
+    acc = int.from_bytes(data, "big")
+    return None if acc & 0b11 else _codes_of(acc >> 2)
+
+
+def _codes_of(acc: int) -> tuple[int, ...]:
+    """The 25 codes packed MSB first in the 150-bit ``acc`` (nothing above those bits)."""
+    for shift, high, low in _UNPACK_STEPS:
+        acc = ((acc & high) << shift) | (acc & low)
+    return tuple(acc.to_bytes(PATCH_CELLS, "big"))
+
+
+def _pack_patch_checked(codes: tuple[int, ...]) -> bytes:
+    """The reference :func:`pack_patch`: one code at a time, naming the first bad one."""
     if len(codes) != PATCH_CELLS:
         raise WireFormatError(f"{_NAME}.patch: {len(codes)} codes, need {PATCH_CELLS}")
     acc = 0
@@ -287,15 +628,6 @@ def pack_patch(codes: tuple[int, ...]) -> bytes:
             raise WireFormatError(f"{_NAME}.patch: code {c} at {k} out of range 0..63")
         acc = (acc << 6) | c
     return (acc << 2).to_bytes(PATCH_BYTES, "big")
-
-
-def unpack_patch(data: bytes) -> tuple[int, ...]:
-    """Inverse of :func:`pack_patch`; raises WireFormatError if the pad bits are set."""
-    acc = int.from_bytes(data, "big")
-    if acc & 0b11:
-        raise WireFormatError(f"{_NAME}.patch: padding bits not zero")
-    acc >>= 2
-    return tuple((acc >> (6 * (PATCH_CELLS - 1 - k))) & 0x3F for k in range(PATCH_CELLS))
 
 
 def _write_cell(w: Writer, cell: Cell | None, field: str) -> None:

@@ -14,6 +14,8 @@ so that it is never chosen.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -31,6 +33,17 @@ QUANT_LEVELS = 63
 # Guards floor() against values such as 32/63 that come back a hair under the code after
 # a float round trip; far below one quantum (1/63), so it never rounds a value up.
 _QUANT_EPS = 1e-9
+
+# Fast-path constants. extract_patch clamps *after* scaling: since v -> fl(fl(63 v) + eps) is
+# monotonic, clamping that to [fl(0 * 63 + eps), fl(1 * 63 + eps)] gives the same floats as
+# clipping v to [0, 1] first; both are then positive, so astype's truncation is floor.
+_CODE_LO = 0.0 * QUANT_LEVELS + _QUANT_EPS
+_CODE_HI = 1.0 * QUANT_LEVELS + _QUANT_EPS
+# dequantise() of every code, so that merge_patch looks values up instead of dividing; an
+# index of 64 or more raises IndexError, which doubles as merge_patch's range check.
+_DEQUANTISED: FloatGrid = np.arange(QUANT_LEVELS + 1, dtype=np.float64) / QUANT_LEVELS
+_DEQUANTISED.flags.writeable = False
+_UINT8 = np.dtype(np.uint8)
 
 
 def quantise(values: NDArray[np.floating] | float) -> NDArray[np.uint8]:
@@ -79,7 +92,7 @@ class PheromoneMap:
         values: optional initial values, shape ``grid.shape``; copied and clipped to [0, 1].
     """
 
-    __slots__ = ("_values", "diffusion", "evaporation", "grid")
+    __slots__ = ("_dims", "_dims_grid", "_values", "diffusion", "evaporation", "grid")
 
     def __init__(
         self,
@@ -91,6 +104,8 @@ class PheromoneMap:
         if not (0.0 <= evaporation <= 1.0 and 0.0 <= diffusion <= 1.0):
             raise ValueError("PheromoneMap: evaporation and diffusion must lie in [0, 1]")
         self.grid = grid
+        self._dims_grid = grid
+        self._dims = (grid.nx, grid.ny)
         self.evaporation = evaporation
         self.diffusion = diffusion
         if values is None:
@@ -125,22 +140,35 @@ class PheromoneMap:
         ``sum8`` is over the previous map (all cells update together) with zero padding.
         ``current_cell`` is the node's own cell, set back to 1.0 after the step (None for a
         node that deposits nothing, or is off the map).
+
+        The step is the same floating-point operations, in the same order, as
+        ``(1 - E) * ((1 - D) * P + (D / 8) * neighbour_sum(P))`` (so bitwise the same map),
+        done in preallocated buffers (see :class:`_DiffusionBuffers`).
         """
         e, d = self.evaporation, self.diffusion
         prev = self._values
-        self._values = (1.0 - e) * ((1.0 - d) * prev + (d / 8.0) * neighbour_sum(prev))
+        self._values = _diffusion_buffers(prev.shape).step(prev, 1.0 - e, 1.0 - d, d / 8.0)
         if current_cell is not None:
             self.deposit(current_cell)
 
     def extract_patch(self, centre: Cell) -> NDArray[np.uint8]:
         """6-bit codes of the 5 x 5 cells around ``centre``, indexed ``[dy + 2, dx + 2]``.
 
-        Off-map cells read as code 0, which a max-merge ignores.
+        Off-map cells read as code 0, which a max-merge ignores. Same codes as
+        :func:`quantise` of the window (see ``_CODE_LO`` for why the clamp comes last).
         """
-        patch = np.zeros((PATCH_SIZE, PATCH_SIZE), dtype=np.float64)
-        ys, xs, py, px = self._window(centre)
-        patch[py, px] = self._values[ys, xs]
-        return quantise(patch)
+        window = self._interior_window(centre)
+        if window is not None:
+            scaled = window * QUANT_LEVELS
+        else:
+            scaled = np.zeros((PATCH_SIZE, PATCH_SIZE), dtype=np.float64)
+            ys, xs, py, px = self._window(centre)
+            scaled[py, px] = self._values[ys, xs]
+            np.multiply(scaled, QUANT_LEVELS, out=scaled)
+        np.add(scaled, _QUANT_EPS, out=scaled)
+        np.maximum(scaled, _CODE_LO, out=scaled)
+        np.minimum(scaled, _CODE_HI, out=scaled)
+        return scaled.astype(np.uint8)
 
     def merge_patch(self, centre: Cell, codes: NDArray[np.integer]) -> None:
         """Merge a received 5 x 5 patch of 6-bit codes centred on ``centre`` (element-wise
@@ -148,10 +176,25 @@ class PheromoneMap:
         arr = np.asarray(codes)
         if arr.shape != (PATCH_SIZE, PATCH_SIZE):
             raise ValueError(f"merge_patch: patch shape {arr.shape} != (5, 5)")
-        if arr.min() < 0 or arr.max() > QUANT_LEVELS:
+        if arr.dtype != _UINT8:  # not what Hello.patch_array gives: the general path
+            if arr.min() < 0 or arr.max() > QUANT_LEVELS:
+                raise ValueError("merge_patch: codes must lie in 0..63")
+            ys, xs, py, px = self._window(centre)
+            self._values[ys, xs] = np.maximum(self._values[ys, xs], dequantise(arr[py, px]))
+            return
+        try:
+            patch = _DEQUANTISED.take(arr)  # bitwise dequantise(arr); uint8 is never < 0
+        except IndexError:
+            patch = None
+        if patch is None:
             raise ValueError("merge_patch: codes must lie in 0..63")
+        window = self._interior_window(centre)
+        if window is not None:
+            np.maximum(window, patch, out=window)
+            return
         ys, xs, py, px = self._window(centre)
-        self._values[ys, xs] = np.maximum(self._values[ys, xs], dequantise(arr[py, px]))
+        window = self._values[ys, xs]
+        np.maximum(window, patch[py, px], out=window)
 
     def merge_map(self, other: NDArray[np.floating]) -> None:
         """Whole-map merge (the authors' code): element-wise max with another map."""
@@ -191,8 +234,9 @@ class PheromoneMap:
     def _window(self, centre: Cell) -> tuple[slice, slice, slice, slice]:
         """Slices of the map and of a 5 x 5 patch for the part of the patch on the map."""
         cx, cy = centre
-        x0, x1 = max(cx - PATCH_RADIUS, 0), min(cx + PATCH_RADIUS + 1, self.grid.nx)
-        y0, y1 = max(cy - PATCH_RADIUS, 0), min(cy + PATCH_RADIUS + 1, self.grid.ny)
+        nx, ny = self._size()
+        x0, x1 = max(cx - PATCH_RADIUS, 0), min(cx + PATCH_RADIUS + 1, nx)
+        y0, y1 = max(cy - PATCH_RADIUS, 0), min(cy + PATCH_RADIUS + 1, ny)
         if x0 >= x1 or y0 >= y1:  # patch entirely off the map: empty slices
             return slice(0, 0), slice(0, 0), slice(0, 0), slice(0, 0)
         ox, oy = cx - PATCH_RADIUS, cy - PATCH_RADIUS
@@ -202,3 +246,118 @@ class PheromoneMap:
             slice(y0 - oy, y1 - oy),
             slice(x0 - ox, x1 - ox),
         )
+
+    def _interior_window(self, centre: Cell) -> FloatGrid | None:
+        """The map's 5 x 5 cells around ``centre`` (a view) if they all lie on the map, else
+        None: the caller's general path. A centre of numpy integers (whose arithmetic can
+        wrap around) also gets None, so that the general path treats it as it always has."""
+        cx, cy = centre
+        if type(cx) is not int or type(cy) is not int:
+            return None
+        if self.grid is not self._dims_grid:
+            self._size()
+        nx, ny = self._dims
+        if PATCH_RADIUS <= cx < nx - PATCH_RADIUS and PATCH_RADIUS <= cy < ny - PATCH_RADIUS:
+            return self._values[
+                cy - PATCH_RADIUS : cy + PATCH_RADIUS + 1, cx - PATCH_RADIUS : cx + PATCH_RADIUS + 1
+            ]
+        return None
+
+    def _size(self) -> tuple[int, int]:
+        """``(nx, ny)`` of ``self.grid``, worked out once per grid object."""
+        grid = self.grid
+        if grid is not self._dims_grid:
+            self._dims_grid = grid
+            self._dims = (grid.nx, grid.ny)
+        return self._dims
+
+
+class _DiffusionBuffers:
+    """Scratch arrays for :meth:`PheromoneMap.evaporate_and_diffuse` on an ``(ny, nx)`` map.
+
+    The map is copied into a zero-bordered array of ``ny + 2`` rows of ``w >= nx + 2``
+    columns (``w`` a multiple of 8, so that a row offset keeps SIMD loads aligned), and every
+    sum runs over that array flattened: the horizontal neighbours of flat index ``f`` are
+    ``f - 1, f + 1`` and the vertical ones ``f - w, f + w``. One contiguous 1-D ufunc call per
+    operation replaces ``neighbour_sum``'s 2-D strided ones and its temporaries. Entries
+    outside the map's cells (the border, and columns past ``nx + 1``) end up holding sums of
+    unrelated cells and are never read back. The slices are made once, here.
+    """
+
+    __slots__ = (
+        "_box_span",
+        "_h_left",
+        "_h_mid",
+        "_h_right",
+        "_h_sum",
+        "_map_in_pad",
+        "_prev_span",
+        "_result",
+        "_result_span",
+        "_v_down",
+        "_v_mid",
+        "_v_up",
+    )
+
+    def __init__(self, ny: int, nx: int) -> None:
+        w = (nx + 2 + 7) // 8 * 8
+        rows = ny + 2
+        n = rows * w
+        pad = np.zeros((rows, w), dtype=np.float64)  # border cells stay 0.0: the zero padding
+        rows_sum = np.zeros(n, dtype=np.float64)  # row sums ([0], [n - 1] are never written)
+        box = np.zeros(n, dtype=np.float64)
+        flat = pad.reshape(n)
+        self._map_in_pad = pad[1 : ny + 1, 1 : nx + 1]
+        # Row sums (p[:, k-1] + p[:, k]) + p[:, k+1], for centres 1 .. n-2.
+        self._h_left, self._h_mid, self._h_right = flat[: n - 2], flat[1 : n - 1], flat[2:]
+        self._h_sum = rows_sum[1 : n - 1]
+        # Box sums (rows[i-1] + rows[i]) + rows[i+1], for centres in rows 1 .. ny.
+        self._v_down, self._v_mid, self._v_up = (
+            rows_sum[: n - 2 * w],
+            rows_sum[w : n - w],
+            rows_sum[2 * w :],
+        )
+        self._box_span = box[w : n - w]
+        self._prev_span = flat[w : n - w]
+        self._result_span = rows_sum[w : n - w]  # the row sums are spent by then
+        self._result = rows_sum.reshape(rows, w)[1 : ny + 1, 1 : nx + 1]
+
+    def step(self, prev: FloatGrid, keep: float, stay: float, spread: float) -> FloatGrid:
+        """``keep * (stay * prev + spread * neighbour_sum(prev))`` as a new array.
+
+        Operand order follows ``neighbour_sum`` and the expression exactly, so each cell's
+        value is computed by the same IEEE operations on the same operands.
+        """
+        self._map_in_pad[...] = prev
+        add, subtract, multiply = np.add, np.subtract, np.multiply
+        # The third argument of each ufunc call is its output (positional: a little cheaper).
+        h = self._h_sum
+        add(self._h_left, self._h_mid, h)
+        add(h, self._h_right, h)
+        box = self._box_span
+        add(self._v_down, self._v_mid, box)
+        add(box, self._v_up, box)
+        subtract(box, self._prev_span, box)  # neighbour_sum(prev)
+        multiply(spread, box, box)
+        out = self._result_span
+        multiply(stay, self._prev_span, out)
+        add(out, box, out)
+        multiply(keep, out, out)
+        result: FloatGrid = self._result.copy()
+        return result
+
+
+_buffers = threading.local()
+
+
+def _diffusion_buffers(shape: tuple[int, ...]) -> _DiffusionBuffers:
+    """This thread's scratch for maps of ``shape``: shared by all maps, so it stays in cache."""
+    try:
+        by_shape: dict[tuple[int, ...], _DiffusionBuffers] = _buffers.by_shape
+    except AttributeError:
+        by_shape = _buffers.by_shape = {}
+    buffers = by_shape.get(shape)
+    if buffers is None:
+        ny, nx = shape
+        buffers = by_shape[shape] = _DiffusionBuffers(ny, nx)
+    return buffers
