@@ -14,6 +14,7 @@ checkout's root first on PYTHONPATH (run from outside this tree) to compare befo
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 from collections.abc import Callable
@@ -74,17 +75,9 @@ def main() -> None:
         next_waypoint_cell=(32, 17),
         bs_seq=1234,
     )
-    full = Hello(  # next to an active route: mask and 4 neighbour entries
-        node_id=7,
-        send_time_s=123.456,
-        position=(3012.34, 1500.5),
-        velocity=(-20.0, 0.25),
-        patch_centre_cell=centre,
-        patch=patch,
-        hop_count=3,
-        energy_pct=87.65,
+    full = dataclasses.replace(  # next to an active route: mask and 4 neighbour entries
+        typical,
         il=4,
-        next_waypoint_cell=(32, 17),
         mask=MaskAnnouncement(centre, MaskOrientation.NORTH_SOUTH),
         neighbours=tuple(NeighbourEntry(k, 45.6, 55.5, 2, k % 2 == 0) for k in range(4)),
         bs_seq=16909060,
