@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import random
+import select
 import socket
 import subprocess
 import sys
@@ -347,10 +348,14 @@ def test_garbage_is_counted_and_the_vehicle_keeps_answering(sim_factory: SimFact
 
 
 def _fw_sim_process(count: int, extra: list[str]) -> tuple[subprocess.Popen[str], int]:
-    """fw-sim as a real subprocess on a free block of ports (retrying on a clash)."""
+    """fw-sim as a real subprocess on a free block of ports (retrying on a clash).
+
+    Ports come from below Linux's ephemeral range so that other sockets of the machine do not
+    take them; the process is ready once it logs that it serves its vehicles.
+    """
     rng = random.Random()
     for _ in range(20):
-        base = rng.randrange(20000, 60000 - 10 * count)
+        base = rng.randrange(20000, 32000 - 10 * count)
         proc = subprocess.Popen(
             [
                 sys.executable,
@@ -360,16 +365,21 @@ def _fw_sim_process(count: int, extra: list[str]) -> tuple[subprocess.Popen[str]
                 str(count),
                 "--base-port",
                 str(base),
+                "--log-level",
+                "INFO",
                 *extra,
             ],
-            stdout=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
         )
-        try:
-            proc.wait(timeout=1.5)
-        except subprocess.TimeoutExpired:
-            return proc, base  # still running: the ports were free
+        assert proc.stderr is not None
+        ready, _, _ = select.select([proc.stderr], [], [], 60.0)
+        line = proc.stderr.readline() if ready else ""
+        if "vehicle(s)" in line:
+            return proc, base
+        proc.kill()
+        proc.wait()
     raise RuntimeError("no free block of UDP ports found")
 
 

@@ -1,0 +1,292 @@
+"""Route metrics of Pipe routing: link lifetime, route metrics, admission, cost, selection.
+
+Pure functions on plain values (no clock, no I/O). Units: metres, seconds, m/s, battery
+percent. Equation numbers are those of the paper's Pipe routing section
+(``paper-excerpt.tex``, "Description of Routing Metrics" and "Active Route Selection"):
+
+* eq. 1, route energy: ``En_R = min_{i in N_R} En_i`` (:func:`route_metrics`);
+* eq. 2, lifetime condition: ``RLT_R > TTL`` (:func:`meets_lifetime`);
+* eq. 3, energy condition: ``En_R > En_th + delta_e`` (:func:`meets_energy`);
+* eq. 4, cost: ``C_R = w1 (HC_R / HC_min) + w2 (IL_R / (IL_min + alpha IL_R))``
+  (:func:`route_cost`), where ``(.)_min`` is the minimum over the set X of known routes that
+  satisfy eqs. 2 and 3; only routes with ``HC_R <= HC_min + 3`` are considered.
+
+Link lifetime is the standard link-expiration formula (``algorithms.md``, "Link lifetime,
+route metrics"), 2-D, on straight-line extrapolation of the current velocities: a loitering
+UAV is *not* predicted along its circle (decision: the Hello carries position and velocity
+only, and a refresh every Hello period corrects the straight-line guess).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import networkx as nx
+
+Vec2 = tuple[float, float]
+"""A 2-D vector ``(x, y)``: a position in metres or a velocity in m/s."""
+
+NodeId = int
+Path = tuple[NodeId, ...]
+
+#: Relative speeds with ``a^2 + c^2`` at or below this, (m/s)^2, count as "not moving
+#: apart": the link lifetime is the cap. 1e-9 (m/s)^2 is ~3e-5 m/s; at that speed a link
+#: in range lasts far longer than any sensible cap, so the cap is the exact answer.
+REL_SPEED_SQ_EPS = 1e-9
+
+
+def link_lifetime(
+    p_i: Vec2, v_i: Vec2, p_j: Vec2, v_j: Vec2, radius: float, cap: float = 300.0
+) -> float:
+    """Estimated time, seconds, until nodes i and j are more than ``radius`` apart.
+
+    With ``a = ux_i - ux_j``, ``b = x_i - x_j``, ``c = uy_i - uy_j``, ``d = y_i - y_j``::
+
+        LLT = (-(a b + c d) + sqrt((a^2 + c^2) R^2 - (a d - b c)^2)) / (a^2 + c^2)
+
+    The result is always finite and in ``[0, cap]``:
+
+    * nodes already out of range (distance ``> radius``) give ``0.0`` (decision: the link
+      does not exist now, so it has no lifetime, even if the nodes are approaching);
+      at exactly ``radius`` the formula applies (0 if separating, > 0 if approaching);
+    * ``a^2 + c^2 <= REL_SPEED_SQ_EPS`` (no relative motion) gives ``cap``;
+    * otherwise the formula, clamped to ``[0, cap]``; the square root's argument is clamped
+      at 0 against rounding (for nodes in range it is mathematically ``>= 0``).
+
+    Raises:
+        ValueError: if an input is not finite, ``radius <= 0`` or ``cap < 0``.
+    """
+    values = (*p_i, *v_i, *p_j, *v_j, radius, cap)
+    if not all(math.isfinite(x) for x in values):
+        raise ValueError(f"link_lifetime: non-finite input {values}")
+    if radius <= 0.0 or cap < 0.0:
+        raise ValueError(f"link_lifetime: need radius > 0 and cap >= 0, got {radius}, {cap}")
+    a = v_i[0] - v_j[0]
+    b = p_i[0] - p_j[0]
+    c = v_i[1] - v_j[1]
+    d = p_i[1] - p_j[1]
+    if b * b + d * d > radius * radius:
+        return 0.0
+    speed_sq = a * a + c * c
+    if speed_sq <= REL_SPEED_SQ_EPS:
+        return cap
+    disc = max(0.0, speed_sq * radius * radius - (a * d - b * c) ** 2)
+    llt = (-(a * b + c * d) + math.sqrt(disc)) / speed_sq
+    return min(cap, max(0.0, llt))
+
+
+@dataclass(frozen=True, slots=True)
+class NodeState:
+    """What the source knows about one node of a route (from Hellos / Notify_Source).
+
+    Attributes:
+        node_id: the node's id.
+        position: ``(x, y)``, metres.
+        velocity: ``(ux, uy)``, m/s.
+        energy_pct: residual battery ``En_i``, percent.
+        il: interfering links ``IL_i`` (active links with an endpoint within range).
+    """
+
+    node_id: NodeId
+    position: Vec2
+    velocity: Vec2
+    energy_pct: float
+    il: int
+
+
+@dataclass(frozen=True, slots=True)
+class RouteMetrics:
+    """Metrics of one route.
+
+    Attributes:
+        hop_count: ``HC_R``, links between source and destination (>= 1).
+        il: ``IL_R``, sum of the nodes' IL.
+        rlt_s: ``RLT_R``, minimum LLT over the route's links, seconds.
+        en_pct: ``En_R``, minimum energy over the route's nodes (eq. 1), percent.
+    """
+
+    hop_count: int
+    il: int
+    rlt_s: float
+    en_pct: float
+
+    def __post_init__(self) -> None:
+        if self.hop_count < 1 or self.il < 0:
+            raise ValueError(f"RouteMetrics: need hop_count >= 1 and il >= 0, got {self}")
+
+
+@dataclass(frozen=True, slots=True)
+class CandidateRoute:
+    """A route the source may select: its node ids (source first) and its metrics."""
+
+    nodes: Path
+    metrics: RouteMetrics
+
+    def __post_init__(self) -> None:
+        if len(self.nodes) != self.metrics.hop_count + 1:
+            raise ValueError(
+                f"CandidateRoute: {len(self.nodes)} nodes for {self.metrics.hop_count} hops"
+            )
+
+
+def route_metrics(states: Sequence[NodeState], radius: float, cap: float = 300.0) -> RouteMetrics:
+    """Metrics of the route through ``states`` (source first, destination last).
+
+    ``HC_R = len(states) - 1``; ``IL_R = sum IL_i``; ``RLT_R = min`` of :func:`link_lifetime`
+    over consecutive pairs; ``En_R = min En_i`` over all nodes, source and destination
+    included (eq. 1: ``N_R`` is the set of the route's nodes).
+
+    Raises:
+        ValueError: fewer than two nodes, or bad link-lifetime inputs.
+    """
+    if len(states) < 2:
+        raise ValueError(f"route_metrics: a route needs >= 2 nodes, got {len(states)}")
+    rlt = min(
+        link_lifetime(s.position, s.velocity, t.position, t.velocity, radius, cap)
+        for s, t in itertools.pairwise(states)
+    )
+    return RouteMetrics(
+        hop_count=len(states) - 1,
+        il=sum(s.il for s in states),
+        rlt_s=rlt,
+        en_pct=min(s.energy_pct for s in states),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class PipeCostParams:
+    """Route admission and cost parameters (paper, "Active Route Selection").
+
+    Attributes:
+        w1: weight of the hop-count term of eq. 4 (paper: 0.5).
+        w2: weight of the interference term of eq. 4 (paper: 0.5); ``w1 + w2 = 1``.
+        alpha: IL scaling factor of eq. 4 (paper: 0.3).
+        hc_slack: only routes with ``HC_R <= HC_min + hc_slack`` are considered (paper: 3).
+        ttl_s: data-packet TTL of the lifetime condition eq. 2, seconds (3 s).
+        en_th_pct: energy threshold ``En_th``, percent (20 %).
+        delta_e_pct: tolerance ``delta_e`` of eq. 3, percent. Paper: twice the per-second
+            depletion rate. Default 0.03 % = 2 x 0.015 %/s, the level-flight drain at
+            20 m/s of the project's default battery model (``EnergyConfig``).
+    """
+
+    w1: float = 0.5
+    w2: float = 0.5
+    alpha: float = 0.3
+    hc_slack: int = 3
+    ttl_s: float = 3.0
+    en_th_pct: float = 20.0
+    delta_e_pct: float = 0.03
+
+    def __post_init__(self) -> None:
+        if self.w1 < 0 or self.w2 < 0 or not math.isclose(self.w1 + self.w2, 1.0):
+            raise ValueError(f"PipeCostParams: need w1, w2 >= 0, w1 + w2 = 1, got {self}")
+        if self.alpha <= 0 or self.hc_slack < 0 or self.delta_e_pct < 0:
+            raise ValueError(f"PipeCostParams: need alpha > 0, hc_slack, delta_e >= 0: {self}")
+
+    @property
+    def en_min_pct(self) -> float:
+        """``En_th + delta_e``: a route needs ``En_R`` strictly above this (eq. 3)."""
+        return self.en_th_pct + self.delta_e_pct
+
+
+def meets_lifetime(metrics: RouteMetrics, params: PipeCostParams) -> bool:
+    """Lifetime condition, eq. 2: ``RLT_R > TTL`` (strict)."""
+    return metrics.rlt_s > params.ttl_s
+
+
+def meets_energy(metrics: RouteMetrics, params: PipeCostParams) -> bool:
+    """Energy condition, eq. 3: ``En_R > En_th + delta_e`` (strict)."""
+    return metrics.en_pct > params.en_min_pct
+
+
+def is_admissible(metrics: RouteMetrics, params: PipeCostParams) -> bool:
+    """Both eq. 2 and eq. 3 hold: the route belongs to the set X."""
+    return meets_lifetime(metrics, params) and meets_energy(metrics, params)
+
+
+def route_cost(metrics: RouteMetrics, hc_min: int, il_min: int, params: PipeCostParams) -> float:
+    """Cost, eq. 4: ``C_R = w1 HC_R / HC_min + w2 IL_R / (IL_min + alpha IL_R)``.
+
+    ``hc_min`` and ``il_min`` are the minima over X (see :func:`select_route`). The paper
+    assumes ``IL_min >= 2``; it leaves ``IL_R = IL_min = 0`` (0 / 0) open. Decision: the IL
+    term is 0 when ``IL_R = 0`` (no interference is the best possible value; this can only
+    happen when ``IL_min = 0``). With ``IL_min = 0`` and ``IL_R > 0`` the formula gives
+    ``1 / alpha`` and is used as is.
+
+    Raises:
+        ValueError: ``hc_min < 1`` or ``il_min < 0``.
+    """
+    if hc_min < 1 or il_min < 0:
+        raise ValueError(f"route_cost: need hc_min >= 1, il_min >= 0, got {hc_min}, {il_min}")
+    hc_term = metrics.hop_count / hc_min
+    il_term = 0.0 if metrics.il == 0 else metrics.il / (il_min + params.alpha * metrics.il)
+    return params.w1 * hc_term + params.w2 * il_term
+
+
+def select_route(
+    candidates: Iterable[CandidateRoute], params: PipeCostParams
+) -> tuple[CandidateRoute | None, dict[Path, float]]:
+    """Pick the least-cost route ``R*``; return it (None if none qualifies) and the costs.
+
+    1. X = candidates meeting eqs. 2 and 3 (:func:`is_admissible`).
+    2. ``HC_min``, ``IL_min`` = minima over X (the paper's definition; so ``IL_min`` may come
+       from a route that step 3 then drops).
+    3. Consider only routes of X with ``HC_R <= HC_min + hc_slack``.
+    4. Least ``C_R`` (eq. 4); ties (exactly equal floats) go to the lowest ``HC_R``, then to
+       the lexicographically smallest node tuple.
+
+    The returned dict maps the node tuple of every considered route (step 3) to its cost.
+    If two candidates share a node tuple, the first one given wins (later ones are ignored).
+    """
+    admissible: dict[Path, CandidateRoute] = {}
+    for cand in candidates:
+        if cand.nodes not in admissible and is_admissible(cand.metrics, params):
+            admissible[cand.nodes] = cand
+    if not admissible:
+        return None, {}
+    hc_min = min(c.metrics.hop_count for c in admissible.values())
+    il_min = min(c.metrics.il for c in admissible.values())
+    considered = [c for c in admissible.values() if c.metrics.hop_count <= hc_min + params.hc_slack]
+    costs = {c.nodes: route_cost(c.metrics, hc_min, il_min, params) for c in considered}
+    chosen = min(considered, key=lambda c: (costs[c.nodes], c.metrics.hop_count, c.nodes))
+    return chosen, costs
+
+
+def pipe_routes(graph: nx.Graph, source: NodeId, dest: NodeId, hc_slack: int) -> list[Path]:
+    """All simple paths from ``source`` to ``dest`` with ``HC <= HC_min + hc_slack``.
+
+    ``graph`` is the pipe (undirected; nodes are ids). ``HC_min`` is the BFS hop distance.
+    The order is deterministic: by hop count, then lexicographically by node tuple. No
+    path gives ``[]``.
+
+    Raises:
+        ValueError: ``source == dest`` or ``hc_slack < 0``.
+        networkx.NodeNotFound: ``source`` or ``dest`` is not in the graph.
+    """
+    if source == dest or hc_slack < 0:
+        raise ValueError(f"pipe_routes: need source != dest and hc_slack >= 0 ({hc_slack})")
+    try:
+        hc_min = int(nx.shortest_path_length(graph, source, dest))
+    except nx.NetworkXNoPath:
+        return []
+    paths: list[Path] = [
+        tuple(p) for p in nx.all_simple_paths(graph, source, dest, cutoff=hc_min + hc_slack)
+    ]
+    return sorted(paths, key=lambda p: (len(p), p))
+
+
+def candidates_from_states(
+    paths: Iterable[Path],
+    states: Mapping[NodeId, NodeState],
+    radius: float,
+    cap: float = 300.0,
+) -> list[CandidateRoute]:
+    """Candidate routes for ``paths`` (e.g. from :func:`pipe_routes`), metrics from ``states``.
+
+    Raises:
+        KeyError: a path's node has no state.
+    """
+    return [CandidateRoute(p, route_metrics([states[n] for n in p], radius, cap)) for p in paths]
