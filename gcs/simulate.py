@@ -13,7 +13,7 @@ import logging
 import multiprocessing as mp
 import os
 import queue
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,17 +43,21 @@ def _init_worker(q: Any) -> None:
     _progress_queue = q
 
 
-def _worker(scenario: Scenario, seed: int) -> EngineResult:
+def _run_reporting(scenario: Scenario, seed: int, sink: Callable[[float], object]) -> EngineResult:
+    """Run one seed, telling ``sink`` how many simulated seconds passed since last told."""
     last = [0.0]
 
     def report(t: float) -> None:
-        if _progress_queue is not None:
-            _progress_queue.put(t - last[0])
+        sink(t - last[0])
         last[0] = t
 
     result = run_seed(scenario, seed, progress=report)
     report(result.sim_time_s)
     return result
+
+
+def _worker(scenario: Scenario, seed: int) -> EngineResult:
+    return _run_reporting(scenario, seed, _progress_queue.put)
 
 
 def seeds_for(scenario: Scenario, count: int, first: int | None = None) -> list[int]:
@@ -89,7 +93,7 @@ def simulate(
     try:
         if jobs == 1:
             for seed in seeds:
-                r = run_seed(scenario, seed, progress=_bar_updater(bar))
+                r = _run_reporting(scenario, seed, bar.update)
                 results[seed] = r
                 if r.partial:
                     interrupted = True
@@ -104,16 +108,6 @@ def simulate(
     partial = interrupted or len(ordered) < len(seeds) or any(r.partial for r in ordered)
     _write(out_dir, scenario, ordered, partial)
     return SimulateOutcome(out_dir, ordered, partial)
-
-
-def _bar_updater(bar: Any) -> Any:
-    last = [0.0]
-
-    def update(t: float) -> None:
-        bar.update(t - last[0])
-        last[0] = t
-
-    return update
 
 
 def _run_pool(
