@@ -11,24 +11,18 @@ The same object runs in the in-process engine and in a ``uav-agent`` process.
 
 from __future__ import annotations
 
-import logging
 import math
-from collections import Counter
 from enum import StrEnum
 
 import numpy as np
 
-from uav_agent.core.frames import map_share, merge_heard, read_frame
-from uav_agent.core.io import Command, Frame, GoTo, Loiter, Record, Telemetry
+from uav_agent.core.io import Command, GoTo, Loiter, Record, Telemetry
+from uav_agent.core.mesh_node import MeshNode
 from uav_agent.core.params import AgentParams
 from uav_agent.mesh.hello import Hello, patch_from_array
-from uav_agent.mesh.neighbours import NeighbourTable, hello_interval
 from uav_agent.mobility.grid import Cell, Vec2
-from uav_agent.mobility.pheromone import PheromoneMap
 from uav_agent.mobility.records import OracleView, OwnState, Reason
 from uav_agent.mobility.registry import MobilityModel, create_mobility_model
-
-log = logging.getLogger(__name__)
 
 
 class Role(StrEnum):
@@ -38,16 +32,11 @@ class Role(StrEnum):
     """Circling a target it found, for the rest of the run."""
 
 
-class UavAgent:
+class UavAgent(MeshNode):
     """One UAV's agent core. ``rng`` is its own seeded generator, its only randomness."""
 
     def __init__(self, node_id: int, params: AgentParams, rng: np.random.Generator) -> None:
-        self.node_id = node_id
-        self.params = params
-        self.rng = rng
-        grid = params.grid
-        self.pheromone = PheromoneMap(grid, params.evaporation, params.diffusion)
-        self.neighbours = NeighbourTable(node_id, params=params.neighbours)
+        super().__init__(node_id, params, rng, is_bs=False, who=f"node {node_id}")
         self.model: MobilityModel = create_mobility_model(
             params.mobility_model, params.mobility_params
         )
@@ -57,15 +46,9 @@ class UavAgent:
         self.waypoint: Vec2 | None = None
         self.target_cell: Cell | None = None
         self.target_id: int | None = None
-        self.counters: Counter[str] = Counter()
         # Only for the mobility model's named oracle option, set by an engine that has it.
         self.oracle: OracleView | None = None
-        start = params.start_time_s
-        self._next_pheromone = start + params.pheromone_period_s
-        # A random first Hello spreads the swarm's Hellos over the period.
-        self._next_hello = start + float(rng.uniform(0.0, params.neighbours.hello_period_s))
-        self._next_control = start
-        self._frames: list[Frame] = []
+        self._next_control = params.start_time_s
         self._commands: list[Command] = []
         self._records: list[Record] = []
 
@@ -83,16 +66,6 @@ class UavAgent:
             # Entering a cell scans it: the repel pheromone there is set to 1.
             self.cell = cell
             self.pheromone.deposit(cell)
-
-    def on_frame(self, now: float, data: bytes) -> None:
-        """A frame heard on the mesh; malformed frames are counted and dropped."""
-        packet = read_frame(data, self.counters, f"node {self.node_id}")
-        if packet is None or packet.node_id == self.node_id:
-            return
-        if isinstance(packet, Hello):
-            self.counters["hellos_in"] += 1
-            self.neighbours.on_hello(packet, now)
-        merge_heard(self.pheromone, packet, self.params.whole_map_merge, self.counters)
 
     def on_target_seen(self, now: float, target_id: int, cell: Cell) -> None:
         """The UAV's sensor sees a target in ``cell`` (the cell the UAV is scanning).
@@ -115,22 +88,16 @@ class UavAgent:
     # --- timers -----------------------------------------------------------------------------
 
     def get_timer(self) -> float:
-        t = min(self._next_pheromone, self._next_hello, self._next_control)
-        nb = self.neighbours.get_timer()
-        return t if nb is None else min(t, nb)
+        return min(self._mesh_deadline(), self._next_control)
 
     def handle_timer(self, now: float) -> None:
-        p = self.params
-        while now + 1e-9 >= self._next_pheromone:
-            self.pheromone.evaporate_and_diffuse(self.cell)
-            self._next_pheromone += p.pheromone_period_s
-        self.neighbours.handle_timer(now)
-        if now + 1e-9 >= self._next_hello:
-            self._send_hello(now)
-            self._next_hello = now + hello_interval(self.rng, p.neighbours)
+        self._mesh_timers(now)
         if now + 1e-9 >= self._next_control:
             self._control(now)
-            self._next_control = now + p.control_period_s
+            self._next_control = now + self.params.control_period_s
+
+    def _own_cell(self) -> Cell | None:
+        return self.cell
 
     def _control(self, now: float) -> None:
         if self.role is not Role.SEARCH or self.telemetry is None:
@@ -163,9 +130,9 @@ class UavAgent:
 
     # --- Hello ------------------------------------------------------------------------------
 
-    def _send_hello(self, now: float) -> None:
+    def _make_hello(self, now: float) -> Hello | None:
         if self.telemetry is None:
-            return
+            return None
         grid = self.params.grid
         tel = self.telemetry
         centre = grid.clamp_cell(*grid.cell_of(*tel.position))
@@ -174,7 +141,7 @@ class UavAgent:
             wp_cell = self.target_cell
         elif self.waypoint is not None and grid.in_map(*self.waypoint):
             wp_cell = grid.cell_of(*self.waypoint)
-        hello = Hello(
+        return Hello(
             node_id=self.node_id,
             send_time_s=now,
             position=tel.position,
@@ -188,19 +155,11 @@ class UavAgent:
             monitoring_target=self.role is Role.TARGET,
             bs_seq=self.neighbours.bs_seq(now),
         )
-        self._frames.append(Frame(hello.encode()))
-        self.counters["hellos_out"] += 1
-        if self.params.whole_map_merge:
-            self._frames.append(Frame(map_share(self.node_id, now, self.pheromone)))
 
     # --- outputs ----------------------------------------------------------------------------
 
     def _record(self, now: float, kind: str, **details: object) -> None:
         self._records.append(Record(now, self.node_id, kind, dict(details)))
-
-    def frames_to_send(self) -> list[Frame]:
-        out, self._frames = self._frames, []
-        return out
 
     def commands(self) -> list[Command]:
         out, self._commands = self._commands, []
