@@ -346,15 +346,18 @@ class SimVehicle:
             centre = min(points, key=lambda p: math.hypot(p[0] - here[0], p[1] - here[1]))
         self.fleet.set_loiter(self.i, centre, radius, clockwise)
 
+    def place(self, lat_e7: int, lon_e7: int, z: float, frame: int) -> Target:
+        """A MAVLink position (degE7; z above home, or above sea level in the absolute
+        frames) as local metres and altitude above home."""
+        east, north = self.frame.to_local_e7(lat_e7, lon_e7)
+        alt = z - self.home_alt_amsl if frame in ABSOLUTE_FRAMES else z
+        return Target(east, north, alt)
+
     def _item_target(self, item: MissionItem) -> Target:
         if item.x == 0 and item.y == 0:
-            east, north = self.position
-        else:
-            east, north = self.frame.to_local_e7(item.x, item.y)
-        alt = item.z
-        if item.frame in ABSOLUTE_FRAMES:
-            alt -= self.home_alt_amsl
-        return Target(east, north, alt)
+            here = self.place(0, 0, item.z, item.frame)
+            return Target(*self.position, here.alt)
+        return self.place(item.x, item.y, item.z, item.frame)
 
     def _start_item(self, now: float) -> None:
         """Begin the current item, running DO items on the spot (bounded against loops)."""

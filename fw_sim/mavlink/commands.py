@@ -47,20 +47,15 @@ class CommandIn:
     def location(self, ep: VehicleEndpoint) -> Target | None:
         """params 5-7 as a place (COMMAND_INT: degE7; COMMAND_LONG: degrees); None if unset."""
         x, y, z = self.params[4], self.params[5], self.params[6]
-        if self.is_int:
-            if x == 0 and y == 0:
-                return None
-            east, north = ep.vehicle.frame.to_local_e7(int(x), int(y))
-        else:
-            if (x == 0 and y == 0) or math.isnan(x) or math.isnan(y):
-                return None
-            east, north = ep.vehicle.frame.to_local(x, y)
-        alt = z
-        if math.isnan(alt):
-            alt = float(ep.vehicle.fleet.alt_target[ep.vehicle.i])
-        elif self.frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT):
-            alt -= ep.vehicle.home_alt_amsl
-        return Target(east, north, alt)
+        if (x == 0 and y == 0) or math.isnan(x) or math.isnan(y):
+            return None
+        v = ep.vehicle
+        if not self.is_int:
+            x, y = round(x * 1e7), round(y * 1e7)
+        if math.isnan(z):
+            target = v.place(int(x), int(y), 0.0, self.frame)
+            return Target(target.east, target.north, float(v.fleet.alt_target[v.i]))
+        return v.place(int(x), int(y), z, self.frame)
 
 
 Handler = Callable[["VehicleEndpoint", CommandIn, float], int]

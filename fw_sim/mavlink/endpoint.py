@@ -19,7 +19,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from fw_sim.autopilot import events as ev
-from fw_sim.autopilot.vehicle import SimVehicle, Target
+from fw_sim.autopilot.vehicle import SimVehicle
 from fw_sim.mavlink import telemetry
 from fw_sim.mavlink.codec import SIGNING_EPOCH_UNIX, new_mavlink
 from fw_sim.mavlink.commands import CommandIn, handle_command
@@ -213,19 +213,14 @@ class VehicleEndpoint:
 
     def _guided_item(self, msg: Any, is_int: bool, peer: Hashable, now: float) -> None:
         v = self.vehicle
-        if is_int:
-            east, north = v.frame.to_local_e7(msg.x, msg.y)
-        else:
-            east, north = v.frame.to_local(msg.x, msg.y)
-        alt = float(msg.z)
-        if msg.frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT):
-            alt -= v.home_alt_amsl
+        x, y = (msg.x, msg.y) if is_int else (round(msg.x * 1e7), round(msg.y * 1e7))
+        target = v.place(x, y, float(msg.z), msg.frame)
         if msg.current == 3:
             # ArduPlane: current=3 changes only the altitude of the guided target.
-            v.fleet.alt_target[v.i] = alt
+            v.fleet.alt_target[v.i] = target.alt
             ok = True
         else:
-            ok = v.guided_goto(Target(east, north, alt), now)
+            ok = v.guided_goto(target, now)
         result = M.MAV_MISSION_ACCEPTED if ok else M.MAV_MISSION_ERROR
         self._reply(
             M.MAVLink_mission_ack_message(
