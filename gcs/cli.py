@@ -1,6 +1,7 @@
 """``gcs``: the ground station's command line. Argument parsing only.
 
 gcs simulate SCENARIO.yaml --seeds 5 --out DIR [--set KEY=VALUE ...]
+gcs grid SCENARIO.yaml --schemes tc-pipe,pipe,aodv --rates 1,2,3.5 --seeds 5 --out DIR
 """
 
 from __future__ import annotations
@@ -22,6 +23,32 @@ examples:
 results: DIR/metrics.json (summary: mean, ci95, per_seed of every metric), coverage.csv,
 coverage.png, visits_heatmap.png, events.jsonl, scenario.yaml (the resolved scenario).
 Metric definitions: docs/results.md. Scenario fields: docs/scenarios.md.
+"""
+
+
+GRID_EPILOG = """\
+examples:
+  gcs grid scenarios/c4.yaml --schemes tc-pipe,pipe,aodv --rates 1,2,3.5 --seeds 5 \\
+      --out results/c4-grid
+  gcs grid scenarios/smoke.yaml --schemes pipe,aodv --rates 2 --seeds 2 --set swarm.uavs=6
+
+what it runs: for every scheme and every rate (schemes outer), the scenario with
+--set KEY=VALUE overrides, routing.scheme=<scheme> and radio.data_rate_mbps=<rate>,
+over the same seeds (like `gcs simulate`, seeds in parallel). Every point is validated
+before the first one runs: a bad scheme name or override stops at once (exit 2).
+
+results (DIR):
+  DIR/<scheme>-<rate>Mbps/   one `gcs simulate` results folder per point (metrics.json ...)
+  DIR/grid.json              every point's summary: {metric: {mean, ci95, per_seed}}
+  DIR/grid.csv               one row per point: mean and ci95 of pdr, route_breaks,
+                             route_up_time, route_length, coverage, fairness, delay_mean,
+                             control_overhead
+  DIR/pdr_vs_rate.png        mean PDR against the rate, one line per scheme, 95 % CI
+  DIR/rb_ru_bars.png         route breaks Rb and route up time Ru per scheme, 95 % CI
+
+Ctrl-C stops after the running point's seeds write what they measured; the grid files
+then list the points with results, marked partial (exit 130).
+Metric definitions and file layouts: docs/results.md.
 """
 
 
@@ -76,7 +103,51 @@ def build_parser() -> argparse.ArgumentParser:
         "--jobs", type=int, default=None, help="seeds run in parallel (default: one per core)"
     )
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_grid_parser(sub)
     return p
+
+
+def _add_grid_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    grid = sub.add_parser(
+        "grid",
+        help="compare routing schemes over data rates: one simulate per (scheme, rate)",
+        description="Run SCENARIO once per (routing scheme, data rate) point, each over the "
+        "same seeds in the in-process engine, then write a comparison: grid.json, grid.csv "
+        "and two plots in DIR, with one results folder per point beside them.",
+        epilog=GRID_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    grid.add_argument("scenario", type=Path, help="scenario YAML file (see scenarios/)")
+    grid.add_argument(
+        "--schemes",
+        required=True,
+        help="comma-separated routing schemes: aodv, pipe, tc-pipe, relay, concov-pipe",
+    )
+    grid.add_argument(
+        "--rates", required=True, help="comma-separated data rates per target, Mbit/s, e.g. 1,2,3.5"
+    )
+    grid.add_argument("--seeds", type=int, default=1, help="seeds per point (default 1)")
+    grid.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="first seed (default: the scenario's run.seed); seeds are consecutive",
+    )
+    grid.add_argument(
+        "--out", type=Path, default=None, help="grid folder (default results/<scenario name>-grid)"
+    )
+    grid.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario field for every point (repeatable), e.g. --set swarm.uavs=50",
+    )
+    grid.add_argument(
+        "--jobs", type=int, default=None, help="seeds run in parallel (default: one per core)"
+    )
+    grid.add_argument("--quiet", action="store_true", help="no progress bar, no per-point lines")
 
 
 def _overrides(args: argparse.Namespace) -> list[str]:
@@ -113,8 +184,43 @@ def main(argv: Sequence[str] | None = None) -> int:
         state = "PARTIAL results" if outcome.partial else "results"
         print(f"{state} of {len(outcome.results)} seed(s) in {outcome.out_dir}")
         return 130 if outcome.partial else 0
+    if args.command == "grid":
+        return _grid(parser, args)
     parser.error(f"unknown command {args.command}")
     return 2
+
+
+def _grid(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from gcs import grid
+
+    if args.seeds < 1:
+        parser.error("--seeds must be at least 1")
+    try:
+        schemes = grid.parse_schemes(args.schemes)
+        rates = grid.parse_rates(args.rates)
+    except ValueError as exc:
+        parser.error(str(exc))
+    try:
+        points = grid.plan_grid(args.scenario, schemes, rates, args.overrides)
+    except ScenarioError as exc:
+        print(f"gcs: error: {exc}", file=sys.stderr)
+        return 2
+    if not args.quiet and grid.log.getEffectiveLevel() == logging.WARNING:
+        grid.log.setLevel(logging.INFO)  # the per-point progress lines (default --log-level)
+    from gcs.simulate import seeds_for
+
+    first = points[0].scenario
+    out = args.out or Path("results") / f"{first.name}-grid"
+    outcome = grid.run_grid(
+        points,
+        seeds_for(first, args.seeds, args.seed),
+        out,
+        jobs=args.jobs,
+        show_progress=not args.quiet,
+    )
+    state = "PARTIAL grid" if outcome.partial else "grid"
+    print(f"{state} of {len(outcome.points)}/{len(points)} point(s) in {outcome.out_dir}")
+    return 130 if outcome.partial else 0
 
 
 if __name__ == "__main__":

@@ -166,6 +166,9 @@ def _write(out_dir: Path, scenario: Scenario, results: list[EngineResult], parti
         seeds=[r.metrics for r in results],
         partial=partial,
         extra=extra,
+        flows=[(r.seed, r.flows) for r in results],
+        # The route map shows the first seed's snapshot.
+        snapshot=results[0].snapshot if results else None,
     )
     lines = []
     for r in results:

@@ -219,6 +219,9 @@ radio:
   min_control_slots: 1  # [-] >= 0
   # Retransmissions of an unacknowledged unicast before a link break.
   mac_retry_limit: 3  # [-] >= 0
+  # TDMA frame: slots are shared out once a frame, and a packet crosses at most one hop a frame
+  # (so delay is quantised to this per hop).
+  mac_frame_s: 0.05  # [s] in (0, 1]
 
 # Battery model, in percent (decision: the paper gives no numbers).
 energy:

@@ -6,11 +6,16 @@ logic (``fw_sim.autopilot.SimVehicle``, the same code behind fw_sim's MAVLink en
 engine is the only place that sees ground truth, and it uses it for exactly two things: the
 radio's range gate and the metrics. Agents learn about each other only from frames.
 
-Time advances in fixed physics steps. Every ``telemetry_period_s`` each agent gets its own
-plane's state (as a 4 Hz GLOBAL_POSITION_INT stream would give it) and its sensor's view of
-targets; agents whose deadline has come run their timers; frames are delivered at once to the
-live nodes within R of the sender; commands go to the autopilots; metrics sample every
-``sample_period_s``. Same scenario and seed, same result.
+Time advances in fixed physics steps, each split into MAC frames (``radio.mac_frame_s``).
+Every ``telemetry_period_s`` each agent gets its own plane's state (as a 4 Hz
+GLOBAL_POSITION_INT stream would give it) and its sensor's view of targets, and then the
+nodes whose deadline has come run their timers (timers resolve to the physics step). The
+data channel (:mod:`gcs.engine.channel`) runs one TDMA frame every MAC frame. Control
+frames are delivered at once to the live nodes within R of the sender, in rounds: what a
+round's receivers send in answer (a forwarded RREQ, an RREP) goes out in the next round of
+the same instant, so a flood reaches a node first along its fewest hops. A unicast whose
+destination is out of range is reported to its sender as a link break. Commands go to the
+autopilots; metrics sample every ``sample_period_s``. Same scenario and seed, same result.
 """
 
 from __future__ import annotations
@@ -29,18 +34,25 @@ from fw_sim.autopilot.vehicle import SimVehicle, Target
 from fw_sim.geo import GeoFrame
 from fw_sim.model.fleet import Fleet
 from fw_sim.model.params import AirframeParams, BatteryParams
+from gcs.engine.channel import DataChannel
 from gcs.engine.radio import RangeGate
 from gcs.metrics import SeedMetrics, SwarmMetricsRecorder
+from gcs.metrics.routing import FlowRow, routing_metrics
 from uav_agent.config import Scenario
 from uav_agent.core.agent import Role, UavAgent
 from uav_agent.core.base_station import BaseStation
 from uav_agent.core.io import Frame, GoTo, Loiter, Record, Telemetry
+from uav_agent.core.mesh_node import MeshNode
 from uav_agent.core.params import AgentParams, agent_params_from_scenario
+from uav_agent.mesh.packet_types import HEADER_SIZE, PacketType
+from uav_agent.mobility.mask import MaskOrientation
 from uav_agent.mobility.records import OracleView
+from uav_agent.radio.ledger import PacketLedger
 
 log = logging.getLogger(__name__)
 
 Progress = Callable[[float], None]
+Script = Callable[[float], tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,6 +61,10 @@ class EngineOptions:
     """How often an agent hears its own autopilot (and looks with its sensor), seconds."""
     sample_period_s: float = 1.0
     """How often the metrics sample the ground truth, seconds."""
+    script: Script | None = None
+    """Scripted motion for protocol tests: ``script(t)`` gives every UAV's true position and
+    velocity at ``t`` (arrays of shape (n, 2)), which replace the plane model's. The agents
+    and their autopilots run as ever; only where the UAVs are is dictated."""
 
 
 @dataclass(slots=True)
@@ -60,6 +76,10 @@ class EngineResult:
     partial: bool
     sim_time_s: float
     failures: dict[int, float] = field(default_factory=dict)
+    flows: list[FlowRow] = field(default_factory=list)
+    snapshot: dict[str, Any] | None = None
+    """The map snapshot of the active routes, pipes and masks (see docs/results.md)."""
+    ledger: PacketLedger | None = None
 
 
 def battery_params(s: Scenario) -> BatteryParams:
@@ -138,6 +158,16 @@ class SwarmEngine:
             UavAgent(i + 1, params, np.random.default_rng(agent_seqs[i])) for i in range(n)
         ]
         self.bs = BaseStation(params, np.random.default_rng(bs_seq))
+        # Node k: 0 the BS, i + 1 UAV i.
+        self.nodes: list[MeshNode] = [self.bs, *self.agents]
+        self.channel = DataChannel(self.nodes, params.radio, params.radio_range_m)
+        self.window = (s.run.metrics_start_s, s.run.metrics_end_s)
+        self.control_bytes: dict[str, int] = {}
+        self.data_tx_drain_pct_per_bit = s.energy.tx_drain_pct_per_mbit / 1e6
+        self.snapshot: dict[str, Any] | None = None
+        self._type_names = {int(t): t.name.lower() for t in PacketType}
+        self._script_velocity = np.zeros((n, 2))
+        self._mac_done = 0
         self.recorder = SwarmMetricsRecorder.from_scenario(s, seed)
         grid = params.grid
         self.target_cells = [grid.cell_of(float(e), float(nn)) for e, nn in s.target_positions]
@@ -171,15 +201,27 @@ class SwarmEngine:
         tel_every = max(1, round(self.options.telemetry_period_s / dt))
         sample_every = max(1, round(self.options.sample_period_s / dt))
         progress_every = max(1, round(progress_every_s / dt))
+        mac_s = self.params.radio.mac_frame_s
         partial = False
         if fleet.steps == 0:
             self._sense_and_tell(0.0)
             self.recorder.on_sample(0.0, self._uav_positions(), self.alive[1:].copy())
+            self._mac_done = 0
         try:
             # Resumable: run(until=a) then run(until=b) is the same as run(until=b).
             for k in range(fleet.steps + 1, steps + 1):
                 fleet.step()
                 t = k * dt
+                if self.options.script is not None:
+                    self._apply_script(t)
+                self._sync_truth()
+                # The TDMA frames of (t - dt, t]. The planes have moved to t already: within a
+                # step the channel uses those positions. Timers run once a step, after the
+                # agents have heard their autopilots (a timer never sees stale telemetry).
+                last = math.floor(t / mac_s + 1e-9)
+                for f in range(self._mac_done + 1, last + 1):
+                    self._mac_frame(f * mac_s)
+                self._mac_done = last
                 if k % tel_every == 0:
                     # The autopilots fly GUIDED targets: nothing of theirs needs a check
                     # between two telemetry instants (AUTO missions are fw_sim's business).
@@ -189,27 +231,80 @@ class SwarmEngine:
                 self._run_timers(t)
                 if k % sample_every == 0:
                     self.recorder.on_sample(t, self._uav_positions(), self.alive[1:].copy())
+                    self._maybe_snapshot(t)
                 if progress is not None and k % progress_every == 0:
                     progress(t)
         except KeyboardInterrupt:
             partial = True
             log.warning("seed %d stopped at t = %.1f s: results are partial", self.seed, fleet.time)
+        return self._result(partial)
+
+    def _result(self, partial: bool) -> EngineResult:
+        t = self.fleet.time
         counters: dict[str, int] = {
             "frames_sent": self.frames_sent,
             "frames_delivered": self.frames_delivered,
+            "mac_frames": self.channel.frames,
         }
-        for a in self.agents:
-            for key, value in a.counters.items():
+        ledger = PacketLedger(self.window)
+        for node in self.nodes:
+            for key, value in node.counters.items():
                 counters[key] = counters.get(key, 0) + value
+            for key, value in node.radio.counters.items():
+                counters[key] = counters.get(key, 0) + value
+            ledger.merge(node.radio.ledger)
+        in_flight = PacketLedger(self.window)
+        for node in self.nodes:
+            # What is still queued at the end is neither delivered nor lost yet.
+            for burst in node.radio.queue.peek():
+                in_flight.settle("in_flight", burst, t)
+        ledger.merge(in_flight)
+        if self.snapshot is None:
+            self._take_snapshot(t)
+        routing = routing_metrics(
+            self.records,
+            ledger,
+            {k: v for k, v in sorted(self.control_bytes.items())},
+            self.window,
+            self.n + 1,
+            t,
+            failures=dict(self.failures),
+        )
         return EngineResult(
             self.seed,
-            self.recorder.result(),
+            self.recorder.result().with_scalars(routing.scalars),
             self.records,
             counters,
             partial,
-            fleet.time,
+            t,
             dict(self.failures),
+            routing.flows,
+            self.snapshot,
+            ledger,
         )
+
+    def _apply_script(self, t: float) -> None:
+        pos, vel = self.options.script(t) if self.options.script is not None else (None, None)
+        assert pos is not None and vel is not None
+        self.fleet.east[:] = pos[:, 0]
+        self.fleet.north[:] = pos[:, 1]
+        self._script_velocity = np.asarray(vel, dtype=np.float64)
+
+    def _sync_truth(self) -> None:
+        self.positions[1:, 0] = self.fleet.east
+        self.positions[1:, 1] = self.fleet.north
+        self.alive[1:] = self.fleet.alive
+
+    def _mac_frame(self, t: float) -> None:
+        touched = self.channel.frame(t, self.positions, self.alive)
+        if not touched:
+            return
+        bits = self.channel.tx_bits
+        if self.data_tx_drain_pct_per_bit > 0 and bits.any():
+            # Transmit energy: the radio's share of the battery drain.
+            self.fleet.battery -= bits[1:] * self.data_tx_drain_pct_per_bit
+            bits[:] = 0.0
+        self._flush(t, sorted(touched))
 
     def _uav_positions(self) -> npt.NDArray[np.float64]:
         return np.column_stack([self.fleet.east, self.fleet.north])
@@ -221,8 +316,14 @@ class SwarmEngine:
         # One conversion to Python floats per array, not one per element.
         east = fleet.east.tolist()
         north = fleet.north.tolist()
-        ve = (fleet.speed * np.sin(fleet.heading)).tolist()
-        vn = (fleet.speed * np.cos(fleet.heading)).tolist()
+        if self.options.script is not None:
+            if fleet.steps == 0:
+                self._apply_script(0.0)
+            ve = self._script_velocity[:, 0].tolist()
+            vn = self._script_velocity[:, 1].tolist()
+        else:
+            ve = (fleet.speed * np.sin(fleet.heading)).tolist()
+            vn = (fleet.speed * np.cos(fleet.heading)).tolist()
         alt = fleet.alt.tolist()
         battery = fleet.battery.tolist()
         alive = fleet.alive.tolist()
@@ -239,7 +340,9 @@ class SwarmEngine:
                 for target_id, tc in enumerate(targets):
                     if tc == cell:
                         agent.on_target_seen(t, target_id, cell)
-                        self._drain(i)
+                        if agent.target_id is not None:
+                            self.channel.add_source(i + 1)
+                        self._flush(t, [i + 1])
 
     def _mark_dead(self, i: int, t: float) -> None:
         node = i + 1
@@ -248,6 +351,8 @@ class SwarmEngine:
         self.dead_reported.add(node)
         self.alive[node] = False
         self.deadlines[node] = math.inf
+        # Its radio dies with it: what it still had queued is lost.
+        self.agents[i].radio_off(t)
         reason = "battery" if self.fleet.battery[i] <= 0 else "failure"
         self.records.append(Record(t, node, "uav_failed", {"reason": reason}))
 
@@ -266,40 +371,118 @@ class SwarmEngine:
             )
             for a in self.agents:
                 a.oracle = view
-        outgoing: list[tuple[int, Frame]] = []
+        ran: list[int] = []
         for node in due.tolist():
-            if node == 0:
-                self.bs.handle_timer(t)
-                outgoing.extend((0, f) for f in self.bs.frames_to_send())
-                self.deadlines[0] = self.bs.get_timer()
+            if node > 0 and not self.fleet.alive[node - 1]:
+                self._mark_dead(node - 1, t)
                 continue
-            i = node - 1
-            if not self.fleet.alive[i]:
-                self._mark_dead(i, t)
-                continue
-            agent = self.agents[i]
-            agent.handle_timer(t)
-            outgoing.extend((node, f) for f in agent.frames_to_send())
-            self._drain(i)
-            self.deadlines[node] = agent.get_timer()
-        if outgoing:
-            self._deliver(t, outgoing)
+            self.nodes[node].handle_timer(t)
+            ran.append(node)
+        self._flush(t, ran)
 
-    def _deliver(self, t: float, outgoing: list[tuple[int, Frame]]) -> None:
-        self.positions[1:, 0] = self.fleet.east
-        self.positions[1:, 1] = self.fleet.north
-        self.alive[1:] = self.fleet.alive
+    def _flush(self, t: float, nodes: list[int]) -> None:
+        """Send what ``nodes`` have to send, round by round, then re-arm and drain them."""
+        outgoing = [(k, f) for k in nodes for f in self.nodes[k].frames_to_send()]
+        touched = set(nodes)
+        if outgoing:
+            touched |= self._deliver(t, outgoing)
+        for k in sorted(touched):
+            node = self.nodes[k]
+            if k > 0 and not self.alive[k]:
+                continue
+            self.deadlines[k] = node.get_timer()
+            if k == 0:
+                self.records.extend(node.records())
+            else:
+                self._drain(k - 1)
+
+    def _deliver(self, t: float, outgoing: list[tuple[int, Frame]]) -> set[int]:
+        """Deliver frames in rounds; return the nodes that got control traffic."""
         gate = RangeGate(self.positions, self.alive, self.params.radio_range_m)
-        for sender, frame in outgoing:
-            self.frames_sent += 1
-            heard = gate.receivers(sender)
-            targets = heard if frame.dest is None else [n for n in heard if n == frame.dest]
-            for node in targets:
-                self.frames_delivered += 1
-                if node == 0:
-                    self.bs.on_frame(t, frame.data)
+        in_window = self.window[0] <= t < self.window[1]
+        touched: set[int] = set()
+        nodes = self.nodes
+        for _round in range(10_000):
+            answered: set[int] = set()
+            for sender, frame in outgoing:
+                self.frames_sent += 1
+                data = frame.data
+                kind = data[2] if len(data) > HEADER_SIZE else -1
+                if in_window:
+                    name = self._type_names.get(kind, "unknown")
+                    self.control_bytes[name] = self.control_bytes.get(name, 0) + len(data)
+                heard = gate.receivers(sender)
+                if frame.dest is None:
+                    targets = heard
+                elif frame.dest in heard:
+                    targets = [frame.dest]
                 else:
-                    self.agents[node - 1].on_frame(t, frame.data)
+                    nodes[sender].on_unicast_failed(t, frame.dest)
+                    answered.add(sender)
+                    continue
+                control = kind != PacketType.HELLO
+                for k in targets:
+                    self.frames_delivered += 1
+                    nodes[k].on_frame(t, data, sender)
+                    if control:
+                        answered.add(k)
+            touched |= answered
+            outgoing = [(k, f) for k in sorted(answered) for f in nodes[k].frames_to_send()]
+            if not outgoing:
+                return touched
+        log.error(
+            "seed %d: control frames still echoing after 10000 rounds at t = %.3f", self.seed, t
+        )
+        return touched
+
+    def _maybe_snapshot(self, t: float) -> None:
+        """The map snapshot: the first sample past the window's middle with a route up."""
+        if self.snapshot is not None or t < 0.5 * (self.window[0] + self.window[1]):
+            return
+        if any(a.routing.active_route(a.node_id) for a in self.agents if self.alive[a.node_id]):
+            self._take_snapshot(t)
+
+    def _take_snapshot(self, t: float) -> None:
+        routes: dict[str, list[int]] = {}
+        pipes: dict[str, list[int]] = {}
+        for a in self.agents:
+            if not self.alive[a.node_id]:
+                continue
+            route = a.routing.active_route(a.node_id)
+            if route:
+                routes[str(a.node_id)] = list(route)
+                pipe = getattr(a.routing, "pipe_nodes", None)
+                if callable(pipe):
+                    pipes[str(a.node_id)] = sorted(int(x) for x in pipe(a.node_id))
+        half_long, half_short = self.params.mask_half_cells
+        masks = []
+        for k, node in enumerate(self.nodes):
+            m = node.routing.mask(t) if self.alive[k] else None
+            if m is not None:
+                orientation = (
+                    "east-west" if m.orientation == MaskOrientation.EAST_WEST else "north-south"
+                )
+                masks.append(
+                    {
+                        "cell": list(m.centre_cell),
+                        "orientation": orientation,
+                        "half_long": half_long,
+                        "half_short": half_short,
+                    }
+                )
+        self.snapshot = {
+            "t": t,
+            "positions": {
+                str(k): [float(self.positions[k, 0]), float(self.positions[k, 1])]
+                for k in range(self.n + 1)
+                if self.alive[k]
+            },
+            "routes": routes,
+            "pipes": pipes,
+            "masks": masks,
+            "targets": [[float(e), float(n)] for e, n in self.scenario.target_positions],
+            "cell_m": float(self.params.grid.cell_m),
+        }
 
     def _drain(self, i: int) -> None:
         """Carry agent i's commands to its autopilot and keep its records."""

@@ -1,26 +1,43 @@
-"""Ground-truth swarm metrics: coverage (Cv, F, Vf), node degree, BS-connectivity, components.
+"""Ground-truth swarm metrics (coverage Cv, F, Vf, node degree, BS-connectivity, components)
+and the routing metrics (PDR, Rb, Ru, route length, control overhead, delay).
 
     recorder = SwarmMetricsRecorder(grid, bs_position, radio_range, (1000.0, 3000.0), n_uavs=30)
     recorder.on_sample(t, positions, alive)      # every sample period, from t = 0
     metrics = recorder.result()                  # SeedMetrics
+    routing = routing_metrics(records, ledger, control_bytes, window, n_nodes, end_time_s)
+    metrics = metrics.with_scalars(routing.scalars)  # routing.flows -> flows.csv
 
 Definitions, units and the window: docs/results.md.
 """
 
 from gcs.metrics.connectivity import ConnectivitySnapshot, connectivity_snapshot
 from gcs.metrics.coverage import jain_index
-from gcs.metrics.names import SWARM_METRICS, MetricInfo
+from gcs.metrics.names import CONTROL_PACKET_TYPES, ROUTING_METRICS, SWARM_METRICS, MetricInfo
 from gcs.metrics.recorder import SwarmMetricsRecorder
 from gcs.metrics.result import SeedMetrics
+from gcs.metrics.routing import (
+    FLOW_ROW_FIELDS,
+    FlowRow,
+    PacketLedgerLike,
+    RoutingSeedResult,
+    routing_metrics,
+)
 from gcs.metrics.window import MetricWindow
 
 __all__ = [
+    "CONTROL_PACKET_TYPES",
+    "FLOW_ROW_FIELDS",
+    "ROUTING_METRICS",
     "SWARM_METRICS",
     "ConnectivitySnapshot",
+    "FlowRow",
     "MetricInfo",
     "MetricWindow",
+    "PacketLedgerLike",
+    "RoutingSeedResult",
     "SeedMetrics",
     "SwarmMetricsRecorder",
     "connectivity_snapshot",
     "jain_index",
+    "routing_metrics",
 ]

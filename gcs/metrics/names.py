@@ -1,7 +1,8 @@
 """Names, units and one-line meanings of the swarm metrics in ``SeedMetrics.scalars``.
 
 The names are the keys of ``metrics.json``'s ``summary``; users' scripts read them, so they
-never change meaning. Routing metrics (a later module) add their own names beside these.
+never change meaning. The routing metrics (:mod:`gcs.metrics.routing`) have their own names
+beside these, in :data:`ROUTING_METRICS`.
 """
 
 from __future__ import annotations
@@ -11,12 +12,26 @@ from dataclasses import dataclass
 __all__ = [
     "BS_CONNECTED",
     "COMPONENTS",
+    "CONTROL_OVERHEAD",
+    "CONTROL_PACKET_TYPES",
     "COVERAGE",
+    "DELAY_MEAN",
+    "DELAY_P95",
+    "DISCOVERIES",
     "FAIRNESS",
+    "FLOWS",
     "NODE_DEGREE",
+    "OTHER_PACKET_TYPE",
+    "PDR",
+    "ROUTE_BREAKS",
+    "ROUTE_LENGTH",
+    "ROUTE_SWITCHES",
+    "ROUTE_UP_TIME",
+    "ROUTING_METRICS",
     "SWARM_METRICS",
     "VISIT_FREQUENCY",
     "MetricInfo",
+    "control_overhead_name",
 ]
 
 COVERAGE = "coverage"
@@ -25,6 +40,39 @@ VISIT_FREQUENCY = "visit_frequency"
 NODE_DEGREE = "node_degree"
 BS_CONNECTED = "bs_connected"
 COMPONENTS = "components"
+
+PDR = "pdr"
+ROUTE_BREAKS = "route_breaks"
+ROUTE_UP_TIME = "route_up_time"
+ROUTE_LENGTH = "route_length"
+CONTROL_OVERHEAD = "control_overhead"
+DELAY_MEAN = "delay_mean"
+DELAY_P95 = "delay_p95"
+ROUTE_SWITCHES = "route_switches"
+DISCOVERIES = "discoveries"
+FLOWS = "flows"
+
+CONTROL_PACKET_TYPES: tuple[str, ...] = (
+    "hello",
+    "rreq",
+    "rrep",
+    "rerr",
+    "notify_source",
+    "route_setup",
+    "pheromone_map",
+    "ack",
+)
+"""The control packet types (every mesh packet type but data), each with its own
+``control_overhead_<type>`` metric, 0 if never sent: every seed has the same metric names,
+which the summary over seeds needs."""
+
+OTHER_PACKET_TYPE = "other"
+"""Bytes of any type outside :data:`CONTROL_PACKET_TYPES` go to ``control_overhead_other``."""
+
+
+def control_overhead_name(packet_type: str) -> str:
+    """The metric name of one packet type's control overhead: ``control_overhead_<type>``."""
+    return f"{CONTROL_OVERHEAD}_{packet_type}"
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,3 +92,27 @@ SWARM_METRICS: tuple[MetricInfo, ...] = (
     MetricInfo(BS_CONNECTED, "%", "alive UAV-time with a multi-hop path to the BS"),
     MetricInfo(COMPONENTS, "components", "mean number of connected components (UAVs + BS)"),
 )
+
+ROUTING_METRICS: tuple[MetricInfo, ...] = (
+    MetricInfo(PDR, "%", "PDR: packets delivered to the BS / generated, in-window, all flows"),
+    MetricInfo(ROUTE_BREAKS, "breaks/flow", "Rb: route_break records in the window per flow"),
+    MetricInfo(ROUTE_UP_TIME, "%", "Ru: share of the observed window a flow's source had a route"),
+    MetricInfo(ROUTE_LENGTH, "hops", "time-weighted mean hop count of the active routes"),
+    MetricInfo(
+        CONTROL_OVERHEAD, "B/s/node", "control bytes sent in the window per second per node"
+    ),
+    MetricInfo(DELAY_MEAN, "s", "mean end-to-end delay of delivered in-window packets"),
+    MetricInfo(DELAY_P95, "s", "95th percentile end-to-end delay of delivered in-window packets"),
+    MetricInfo(ROUTE_SWITCHES, "switches/flow", "route_switch records in the window per flow"),
+    MetricInfo(DISCOVERIES, "discoveries/flow", "new discoveries (RREQ attempt 0) in the window"),
+    MetricInfo(FLOWS, "flows", "flows (target UAVs streaming) started by the end of the window"),
+    *(
+        MetricInfo(control_overhead_name(t), "B/s/node", f"control overhead of {t} packets")
+        for t in CONTROL_PACKET_TYPES
+    ),
+    MetricInfo(
+        control_overhead_name(OTHER_PACKET_TYPE), "B/s/node", "control overhead of other types"
+    ),
+)
+"""The routing metrics of :func:`gcs.metrics.routing.routing_metrics` (definitions:
+docs/results.md)."""

@@ -1,5 +1,7 @@
 """Write a results folder: metrics.json, coverage.csv, visits.npz and two PNG plots.
 
+With routing results also flows.csv (per seed and flow) and route_map.png (a snapshot).
+
 Every file is written atomically (:mod:`gcs.results.atomic`), and metrics.json last: if it
 is there, the rest of the folder is from the same write. A partial run (stopped early) writes
 the same files, with ``"partial": true`` and a note in the plot titles.
@@ -17,16 +19,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcs.metrics.result import SeedMetrics
+from gcs.metrics.routing import FlowRow
 from gcs.results.atomic import atomic_write_bytes, atomic_write_text
 from gcs.results.document import metrics_document, to_json
+from gcs.results.flows import flows_csv
 from gcs.results.geometry import MapGeometry, map_geometry
 from gcs.results.plots import coverage_png, visits_heatmap_png
+from gcs.results.routing_plots import route_map_png, validate_snapshot
 from gcs.results.table import coverage_table
 
 __all__ = [
     "COVERAGE_CSV",
     "COVERAGE_PNG",
+    "FLOWS_CSV",
     "METRICS_JSON",
+    "ROUTE_MAP_PNG",
     "VISITS_HEATMAP_PNG",
     "VISITS_NPZ",
     "write_results",
@@ -39,6 +46,8 @@ COVERAGE_CSV = "coverage.csv"
 VISITS_NPZ = "visits.npz"
 COVERAGE_PNG = "coverage.png"
 VISITS_HEATMAP_PNG = "visits_heatmap.png"
+FLOWS_CSV = "flows.csv"
+ROUTE_MAP_PNG = "route_map.png"
 
 
 def write_results(
@@ -48,6 +57,8 @@ def write_results(
     seeds: Sequence[SeedMetrics],
     partial: bool,
     extra: Mapping[str, Any] | None = None,
+    flows: Sequence[tuple[int, Sequence[FlowRow]]] | None = None,
+    snapshot: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write the results of a run's seeds to ``out_dir`` (created if needed).
 
@@ -58,6 +69,9 @@ def write_results(
             run stopped before any sample.
         partial: the run was stopped early; recorded in metrics.json and the plot titles.
         extra: more plain data for metrics.json's ``extra`` key (command line, versions...).
+        flows: ``(seed, flow rows)`` pairs; written to flows.csv only when given.
+        snapshot: a route map snapshot (schema: :mod:`gcs.results.routing_plots`); drawn to
+            route_map.png only when given.
 
     Returns:
         The results folder.
@@ -68,6 +82,9 @@ def write_results(
         raise ValueError(f"duplicate seed numbers: {seed_numbers}")
     # Build the document first: it validates the seeds before any file is touched.
     document = metrics_document(scenario=scenario, seeds=seeds, partial=partial, extra=extra)
+    flows_text = flows_csv(flows) if flows is not None else None
+    if snapshot is not None:
+        validate_snapshot(snapshot)
     out.mkdir(parents=True, exist_ok=True)
 
     table = coverage_table(seeds)
@@ -90,6 +107,12 @@ def write_results(
             partial,
         ),
     )
+
+    if flows_text is not None:
+        atomic_write_text(out / FLOWS_CSV, flows_text)
+    if snapshot is not None:
+        title = f"{name}: active routes, pipes and masks"
+        atomic_write_bytes(out / ROUTE_MAP_PNG, route_map_png(snapshot, geometry, title, partial))
 
     atomic_write_text(out / METRICS_JSON, to_json(document))
     logger.info("results (%d seeds%s) written to %s", len(seeds), ", partial" * partial, out)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +12,9 @@ import pytest
 from gcs.engine import SwarmEngine
 from gcs.simulate import simulate
 from uav_agent.config import Scenario, load_scenario
-from uav_agent.core.agent import Role
+from uav_agent.core.agent import Role, UavAgent
 from uav_agent.mesh.hello import Hello
+from uav_agent.mesh.packet_types import PacketType
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -80,18 +82,27 @@ def test_a_frame_reaches_exactly_the_nodes_within_range(monkeypatch: pytest.Monk
     for agent in engine.agents:
         original = agent.on_frame
 
-        def spy(now: float, data: bytes, _agent=agent, _orig=original) -> None:  # type: ignore[no-untyped-def]
-            sender = Hello.decode(data).node_id
+        def spy(
+            now: float,
+            data: bytes,
+            sender: int | None = None,
+            _agent: UavAgent = agent,
+            _orig: Callable[[float, bytes, int | None], None] = original,
+        ) -> None:
+            assert sender is not None
+            if data[2] == PacketType.HELLO:
+                assert Hello.decode(data).node_id == sender
             here = engine.positions[_agent.node_id]
             there = engine.positions[sender]
             heard.append((sender, _agent.node_id, float(np.hypot(*(here - there)))))
-            _orig(now, data)
+            _orig(now, data, sender)
 
         agent.on_frame = spy  # type: ignore[method-assign]
     engine.run()
     assert heard and checked[0] > 100
     assert max(d for _, _, d in heard) <= 1000.0
-    assert engine.frames_delivered == len(heard) + engine.bs.counters["hellos_in"]
+    to_bs = engine.bs.counters["hellos_in"] + engine.bs.counters["control_in"]
+    assert engine.frames_delivered == len(heard) + to_bs
 
 
 def test_target_found_and_circled_at_the_loiter_radius() -> None:

@@ -18,6 +18,7 @@ from uav_agent.mesh.routing_packets import (
     PipeLink,
     PipeNode,
     Rerr,
+    RouteSetup,
     Rrep,
     Rreq,
     Unreachable,
@@ -41,6 +42,7 @@ NOTIFY = NotifySource(
 )
 DATA = DataHeader(1, 7, 0, 42, 1000.5, 1003.5, b"hi!")
 ACK = LinkAck(12, 0x01020304)
+SETUP = RouteSetup(7, 7, 0x01020304, (7, 12, 20, 0))
 
 # Quoted in docs/wire-format.md, one per packet type.
 VECTORS: list[tuple[Any, str]] = [
@@ -53,6 +55,7 @@ VECTORS: list[tuple[Any, str]] = [
     ),
     (DATA, "50010600170001000700000000002a000f4434000f4fec0003686921"),
     (ACK, "5001070006000c01020304"),
+    (SETUP, "50010900110007000701020304040007000c00140000"),
 ]
 IDS = [type(p).__name__ for p, _ in VECTORS]
 
@@ -79,6 +82,7 @@ def test_docs_quote_the_pinned_vectors() -> None:
         (NOTIFY, 5 + 11 + 2 * 3 + 5 * 2 + 6 * 2),
         (DATA, 5 + 20 + 3),
         (ACK, 5 + 6),
+        (SETUP, 5 + 9 + 2 * 4),
     ],
     ids=IDS,
 )
@@ -93,8 +97,9 @@ def test_empty_lists_round_trip() -> None:
         Rerr(1, ()),
         NotifySource(0, 1, 0.0, (), (), ()),
         DataHeader(0, 0, 0, 0, 0.0, 0.0, b""),
+        RouteSetup(0, 0, 0, ()),
     ]
-    sizes = [29, 21, 8, 16, 25]
+    sizes = [29, 21, 8, 16, 25, 14]
     for packet, size in zip(packets, sizes, strict=True):
         data = packet.encode()
         assert len(data) == size
@@ -125,6 +130,38 @@ def test_truncation_names_the_field() -> None:
     nbody = NOTIFY.encode()[5:]
     with pytest.raises(WireFormatError, match=r"^NotifySource\.links: truncated"):
         NotifySource.decode(frame(PacketType.NOTIFY_SOURCE, nbody[:-2]))
+
+
+def test_route_setup_layout() -> None:
+    data = SETUP.encode()
+    assert data[:5].hex() == "5001090011"  # ROUTE_SETUP, body 9 + 2 * 4 = 17 bytes
+    body = data[5:]
+    assert body[0:2].hex() == "0007"  # flow id
+    assert body[2:4].hex() == "0007"  # source id
+    assert body[4:8].hex() == "01020304"  # setup id
+    assert body[8] == 4  # route length, then the ids
+    assert body[9:].hex() == "0007000c00140000"
+
+
+def test_route_setup_truncation_names_the_field() -> None:
+    body = SETUP.encode()[5:]
+    for cut, field in [(1, "flow_id"), (3, "source_id"), (7, "setup_id"), (8, "route")]:
+        with pytest.raises(WireFormatError, match=rf"^RouteSetup\.{field}: truncated"):
+            RouteSetup.decode(frame(PacketType.ROUTE_SETUP, body[:cut]))
+    longer = bytearray(body)
+    longer[8] = 5  # claims five ids, four follow
+    with pytest.raises(WireFormatError, match=r"^RouteSetup\.route: truncated"):
+        RouteSetup.decode(frame(PacketType.ROUTE_SETUP, bytes(longer)))
+    longer[8] = 3  # claims three ids, four follow
+    with pytest.raises(WireFormatError, match=r"^RouteSetup\.end: 2 unexpected trailing"):
+        RouteSetup.decode(frame(PacketType.ROUTE_SETUP, bytes(longer)))
+
+
+def test_route_setup_with_the_longest_route_round_trips() -> None:
+    setup = RouteSetup(1, 1, 0xFFFFFFFF, tuple(range(255)))
+    data = setup.encode()
+    assert len(data) == 5 + 9 + 2 * 255
+    assert RouteSetup.decode(data) == setup
 
 
 def test_data_payload_length_is_checked() -> None:
@@ -164,6 +201,10 @@ def test_wrong_type_is_refused() -> None:
         (NotifySource(0, 1, 0.0, (), (PipeNode(1, 50.0, 256),), ()), r"^NotifySource\.nodes"),
         (DataHeader(0, 0, 0, 0, 0.0, 0.0, bytes(65516)), r"^Header\.body_length"),
         (LinkAck(-1, 0), r"^LinkAck\.acker_id: -1 out of"),
+        (RouteSetup(70000, 0, 0, ()), r"^RouteSetup\.flow_id: 70000 out of"),
+        (RouteSetup(0, 0, -1, ()), r"^RouteSetup\.setup_id: -1 out of"),
+        (RouteSetup(0, 0, 0, tuple(range(256))), r"^RouteSetup\.route: 256 ids"),
+        (RouteSetup(0, 0, 0, (1, 65536)), r"^RouteSetup\.route: 65536 out of"),
     ],
 )
 def test_unencodable_values_are_refused(packet: Packet, message: str) -> None:
@@ -198,6 +239,7 @@ PACKETS: st.SearchStrategy[Any] = st.one_of(
     ),
     st.builds(DataHeader, _ID, _ID, _ID, _U32, _MS, _MS, st.binary(max_size=64)),
     st.builds(LinkAck, _ID, _U32),
+    st.builds(RouteSetup, _ID, _ID, _U32, _IDS),
 )
 
 DECODERS: dict[PacketType, Any] = {
@@ -207,6 +249,7 @@ DECODERS: dict[PacketType, Any] = {
     PacketType.NOTIFY_SOURCE: NotifySource,
     PacketType.DATA: DataHeader,
     PacketType.ACK: LinkAck,
+    PacketType.ROUTE_SETUP: RouteSetup,
 }
 
 

@@ -309,6 +309,16 @@ class RadioConfig:
         int,
         Param("1", "Retransmissions of an unacknowledged unicast before a link break.", ge=0),
     ] = 3
+    mac_frame_s: Annotated[
+        float,
+        Param(
+            "s",
+            "TDMA frame: slots are shared out once a frame, and a packet crosses at most one "
+            "hop a frame (so delay is quantised to this per hop).",
+            gt=0,
+            le=1,
+        ),
+    ] = 0.05
 
     @property
     def packet_bits(self) -> int:

@@ -16,13 +16,16 @@ from enum import StrEnum
 
 import numpy as np
 
-from uav_agent.core.io import Command, GoTo, Loiter, Record, Telemetry
+from uav_agent.core.io import Command, GoTo, Loiter, Telemetry
 from uav_agent.core.mesh_node import MeshNode
 from uav_agent.core.params import AgentParams
 from uav_agent.mesh.hello import Hello, patch_from_array
 from uav_agent.mobility.grid import Cell, Vec2
+from uav_agent.mobility.mask import MaskOrientation, combine_masks
+from uav_agent.mobility.pheromone import BoolGrid
 from uav_agent.mobility.records import OracleView, OwnState, Reason
 from uav_agent.mobility.registry import MobilityModel, create_mobility_model
+from uav_agent.routing.base import OwnState as RoutingOwnState
 
 
 class Role(StrEnum):
@@ -30,6 +33,10 @@ class Role(StrEnum):
     """Covering the map with the mobility model."""
     TARGET = "target"
     """Circling a target it found, for the rest of the run."""
+    RELAY = "relay"
+    """Relay scheme: loitering at its cell's centre while a route uses it."""
+    HOME = "home"
+    """Below En_th with ``return_to_bs``: circling the BS."""
 
 
 class UavAgent(MeshNode):
@@ -50,7 +57,8 @@ class UavAgent(MeshNode):
         self.oracle: OracleView | None = None
         self._next_control = params.start_time_s
         self._commands: list[Command] = []
-        self._records: list[Record] = []
+        self._mask_key: tuple[tuple[Cell, MaskOrientation], ...] = ()
+        self._mask_grid: BoolGrid | None = None
 
     # --- inputs -----------------------------------------------------------------------------
 
@@ -84,6 +92,13 @@ class UavAgent(MeshNode):
         self.waypoint = centre
         self._commands.append(Loiter(centre, self.params.loiter_radius_m, self.params.altitude_m))
         self._record(now, "target_found", target=target_id, cell=list(cell))
+        self.start_source(now)
+
+    def own_state(self) -> RoutingOwnState | None:
+        tel = self.telemetry
+        if tel is None:
+            return None
+        return RoutingOwnState(tel.position, tel.velocity, max(0.0, min(100.0, tel.battery_pct)))
 
     # --- timers -----------------------------------------------------------------------------
 
@@ -100,9 +115,11 @@ class UavAgent(MeshNode):
         return self.cell
 
     def _control(self, now: float) -> None:
-        if self.role is not Role.SEARCH or self.telemetry is None:
-            return
         tel = self.telemetry
+        if tel is None or self.role is Role.TARGET or self.role is Role.HOME:
+            return
+        if self._roles(now, tel):
+            return
         ve, vn = tel.velocity
         speed = math.hypot(ve, vn)
         own = OwnState(
@@ -110,7 +127,13 @@ class UavAgent(MeshNode):
         )
         views = self.neighbours.mobility_views(now, self.params.grid)
         decision = self.model.next_waypoint(
-            now, own, views, self.pheromone, self.rng, oracle=self.oracle
+            now,
+            own,
+            views,
+            self.pheromone,
+            self.rng,
+            mask=self._heard_masks(now),
+            oracle=self.oracle,
         )
         if decision.reason == Reason.KEEP and self.waypoint is not None:
             return
@@ -119,6 +142,43 @@ class UavAgent(MeshNode):
         self._commands.append(GoTo(wp, self._aim(tel.position, wp), self.params.altitude_m))
         self.counters["waypoints"] += 1
         self._record(now, "waypoint", reason=str(decision.reason), waypoint=[wp[0], wp[1]])
+
+    def _roles(self, now: float, tel: Telemetry) -> bool:
+        """Relay duty and the return home; True when they, not the mobility model, decide."""
+        p = self.params
+        if p.return_to_bs_below_threshold and tel.battery_pct <= p.energy_threshold_pct:
+            self.role = Role.HOME
+            self.waypoint = p.bs_position
+            self._commands.append(Loiter(p.bs_position, p.loiter_radius_m, p.altitude_m))
+            self._record(now, "return_to_bs", battery_pct=tel.battery_pct)
+            return True
+        point = self.routing.relay_point(now)
+        if point is not None:
+            if self.role is not Role.RELAY or self.waypoint != point:
+                self.role = Role.RELAY
+                self.waypoint = point
+                self._commands.append(Loiter(point, p.loiter_radius_m, p.altitude_m))
+            return True
+        if self.role is Role.RELAY:
+            # Released: back to covering from where it is.
+            self.role = Role.SEARCH
+            self.waypoint = None
+        return False
+
+    def _heard_masks(self, now: float) -> BoolGrid | None:
+        """Union of the TC-Pipe masks the live neighbours announce (cached per mask set)."""
+        key = tuple(
+            sorted(
+                (r.hello.mask.centre_cell, r.hello.mask.orientation)
+                for r in self.neighbours.live(now)
+                if r.hello.mask is not None
+            )
+        )
+        if key != self._mask_key:
+            self._mask_key = key
+            half_long, half_short = self.params.mask_half_cells
+            self._mask_grid = combine_masks(self.params.grid, key, half_long, half_short)
+        return self._mask_grid
 
     def _aim(self, here: Vec2, wp: Vec2) -> Vec2:
         de, dn = wp[0] - here[0], wp[1] - here[1]
@@ -150,21 +210,16 @@ class UavAgent(MeshNode):
             patch=patch_from_array(self.pheromone.extract_patch(centre)),
             hop_count=self.neighbours.hop_count(now),
             energy_pct=max(0.0, min(100.0, tel.battery_pct)),
-            il=0,
+            il=self.routing.interfering_links(now),
             next_waypoint_cell=wp_cell,
+            mask=self.routing.mask(now),
+            neighbours=tuple(self.routing.neighbour_list(now)),
             monitoring_target=self.role is Role.TARGET,
             bs_seq=self.neighbours.bs_seq(now),
         )
 
     # --- outputs ----------------------------------------------------------------------------
 
-    def _record(self, now: float, kind: str, **details: object) -> None:
-        self._records.append(Record(now, self.node_id, kind, dict(details)))
-
     def commands(self) -> list[Command]:
         out, self._commands = self._commands, []
-        return out
-
-    def records(self) -> list[Record]:
-        out, self._records = self._records, []
         return out

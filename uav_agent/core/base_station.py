@@ -11,6 +11,7 @@ import numpy as np
 from uav_agent.core.mesh_node import MeshNode
 from uav_agent.core.params import AgentParams
 from uav_agent.mesh.hello import Hello, patch_from_array
+from uav_agent.routing.base import OwnState
 
 BS_NODE_ID = 0
 
@@ -27,6 +28,9 @@ class BaseStation(MeshNode):
         """Number of the last Hello sent (0 before the first): the BS sequence number that
         the swarm checks its routes against (see :mod:`uav_agent.mesh.neighbours`)."""
 
+    def own_state(self) -> OwnState:
+        return OwnState(self.position, (0.0, 0.0), 100.0)
+
     def _make_hello(self, now: float) -> Hello:
         grid = self.params.grid
         centre = grid.clamp_cell(*grid.cell_of(*self.position))
@@ -40,6 +44,7 @@ class BaseStation(MeshNode):
             patch=patch_from_array(self.pheromone.extract_patch(centre)),
             hop_count=0,
             energy_pct=100.0,
-            il=0,
+            il=self.routing.interfering_links(now),
+            neighbours=tuple(self.routing.neighbour_list(now)),
             bs_seq=self.bs_seq,
         )

@@ -21,6 +21,7 @@ from uav_agent.mesh.packet_types import (
     peek_type,
 )
 from uav_agent.mesh.pheromone_map import PheromoneMapShare
+from uav_agent.mesh.routing_packets import CONTROL_DECODERS, ControlPacket
 from uav_agent.mobility.pheromone import PheromoneMap, dequantise, quantise
 
 log = logging.getLogger(__name__)
@@ -36,7 +37,12 @@ def _decode_map(data: bytes) -> PheromoneMapShare:
     return PheromoneMapShare.decode(data)
 
 
-MeshPacket = Hello | PheromoneMapShare
+@lru_cache(maxsize=256)
+def _decode_control(data: bytes, kind: PacketType) -> ControlPacket:
+    return CONTROL_DECODERS[kind].decode(data)
+
+
+MeshPacket = Hello | PheromoneMapShare | ControlPacket
 
 
 def read_frame(data: bytes, counters: Counter[str], who: str) -> MeshPacket | None:
@@ -48,6 +54,8 @@ def read_frame(data: bytes, counters: Counter[str], who: str) -> MeshPacket | No
             return _decode_hello(bytes(data))
         if kind == PacketType.PHEROMONE_MAP:
             return _decode_map(bytes(data))
+        if kind in CONTROL_DECODERS:
+            return _decode_control(bytes(data), PacketType(kind))
         peek_type(data)  # a bad header raises here: malformed, not merely ignored
         counters["frames_ignored"] += 1
         return None
@@ -58,7 +66,10 @@ def read_frame(data: bytes, counters: Counter[str], who: str) -> MeshPacket | No
 
 
 def merge_heard(
-    pheromone: PheromoneMap, packet: MeshPacket, whole_map: bool, counters: Counter[str]
+    pheromone: PheromoneMap,
+    packet: Hello | PheromoneMapShare,
+    whole_map: bool,
+    counters: Counter[str],
 ) -> None:
     """Fold a neighbour's pheromone into ours: its Hello's patch, or its whole map."""
     if isinstance(packet, Hello):

@@ -1,9 +1,16 @@
 """What every node of the mesh does, the BS and the UAVs alike.
 
 A mesh node keeps its own repel-pheromone map (evaporating and diffusing every
-``pheromone_period_s``), a neighbour table fed by the Hellos it hears, and sends a Hello
-every jittered Hello period (plus its whole map with the whole-map merge option). Subclasses
-say what their Hello carries (``_make_hello``) and which cell they stand in (``_own_cell``).
+``pheromone_period_s``), a neighbour table fed by the Hellos it hears, a routing scheme and a
+radio layer, and sends a Hello every jittered Hello period (plus its whole map with the
+whole-map merge option). Subclasses say what their Hello carries (``_make_hello``), which
+cell they stand in (``_own_cell``) and what they know of themselves (``own_state``).
+
+Layering: routing sits on the radio layer and never reaches past it. The radio layer holds
+the MAC queue, the CBR sources and the packet ledger; the adapter (the in-process engine, or
+a ``uav-agent`` process) is the channel: it grants slots (``data_serve``), carries bursts
+to the next hop (``data_receive``) and tells the sender whether the next hop acknowledged
+(``data_sent`` / ``data_link_failed``). Control packets travel as frames (``on_frame``).
 """
 
 from __future__ import annotations
@@ -13,16 +20,22 @@ from collections import Counter
 import numpy as np
 
 from uav_agent.core.frames import map_share, merge_heard, read_frame
-from uav_agent.core.io import Frame
+from uav_agent.core.io import Frame, Record
 from uav_agent.core.params import AgentParams
 from uav_agent.mesh.hello import Hello
 from uav_agent.mesh.neighbours import NeighbourTable, hello_interval
+from uav_agent.mesh.pheromone_map import PheromoneMapShare
 from uav_agent.mobility.grid import Cell
 from uav_agent.mobility.pheromone import PheromoneMap
+from uav_agent.radio.burst import DataBurst
+from uav_agent.radio.layer import RadioLayer, Transmission
+from uav_agent.radio.ledger import LINK, PacketLedger
+from uav_agent.routing.base import OwnState, RoutingScheme
+from uav_agent.routing.registry import create_routing
 
 
 class MeshNode:
-    """Pheromone map, neighbour table, Hello timer and frame queue of one node."""
+    """Pheromone map, neighbour table, routing, radio, Hello timer and frame queue."""
 
     def __init__(
         self,
@@ -36,6 +49,7 @@ class MeshNode:
         self.node_id = node_id
         self.params = params
         self.rng = rng
+        self._is_bs = is_bs
         self.pheromone = PheromoneMap(params.grid, params.evaporation, params.diffusion)
         self.neighbours = NeighbourTable(node_id, is_bs=is_bs, params=params.neighbours)
         self.counters: Counter[str] = Counter()
@@ -45,19 +59,101 @@ class MeshNode:
         # A random first Hello spreads the swarm's Hellos over the period.
         self._next_hello = start + float(rng.uniform(0.0, params.neighbours.hello_period_s))
         self._frames: list[Frame] = []
+        self._records: list[Record] = []
+        self._source = False
+        self.radio = RadioLayer(node_id, params.radio, PacketLedger(params.metrics_window))
+        # A generator of its own (spawned, so the node's own draws are unchanged by it).
+        self.routing: RoutingScheme = create_routing(
+            params.routing.scheme, self, params.routing, rng.spawn(1)[0]
+        )
 
-    def on_frame(self, now: float, data: bytes) -> None:
-        """A frame heard on the mesh; malformed frames are counted and dropped."""
+    # --- what routing may read of its node (routing.base.NodeView) --------------------------
+
+    @property
+    def is_bs(self) -> bool:
+        return self._is_bs
+
+    def own_state(self) -> OwnState | None:
+        raise NotImplementedError
+
+    def active_peers(self, now: float) -> frozenset[int]:
+        return self.radio.active_peers(now)
+
+    # --- control plane ----------------------------------------------------------------------
+
+    def on_frame(self, now: float, data: bytes, sender: int | None = None) -> None:
+        """A frame heard on the mesh (from ``sender`` when the channel knows it); malformed
+        frames are counted and dropped."""
         packet = read_frame(data, self.counters, self._who)
-        if packet is None or packet.node_id == self.node_id:
+        if packet is None:
             return
         if isinstance(packet, Hello):
+            if packet.node_id == self.node_id:
+                return
             self.counters["hellos_in"] += 1
             self.neighbours.on_hello(packet, now)
-        merge_heard(self.pheromone, packet, self.params.whole_map_merge, self.counters)
+            merge_heard(self.pheromone, packet, self.params.whole_map_merge, self.counters)
+        elif isinstance(packet, PheromoneMapShare):
+            if packet.node_id != self.node_id:
+                merge_heard(self.pheromone, packet, self.params.whole_map_merge, self.counters)
+        else:
+            self.counters["control_in"] += 1
+            self.routing.on_packet(now, sender, packet)
+
+    def on_unicast_failed(self, now: float, dest: int) -> None:
+        """A unicast control frame to ``dest`` was not acknowledged: a link break."""
+        self.counters["unicast_failed"] += 1
+        self.routing.on_link_break(now, dest)
+
+    # --- data plane (the channel drives these) ----------------------------------------------
+
+    def has_data_work(self) -> bool:
+        """Whether the radio has a source or a backlog (the channel may skip idle nodes)."""
+        return self._source or self.radio.backlog() > 0
+
+    def data_tick(self, now: float) -> None:
+        """Generate due CBR packets and drop expired ones (start of a MAC frame)."""
+        routing = self.routing
+        self.radio.tick(now, lambda flow: routing.next_hop(now, flow) is not None)
+
+    def data_serve(self, now: float, slots: float) -> list[Transmission]:
+        """Use this frame's share of slots: the transmissions to attempt."""
+        usable = self.radio.grant(slots)
+        if usable <= 0:
+            return []
+        routing = self.routing
+        return self.radio.serve(now, usable, lambda flow: routing.next_hop(now, flow))
+
+    def data_receive(self, now: float, sender: int, burst: DataBurst) -> None:
+        self.routing.on_data(now, burst.flow_id, sender)
+        self.radio.receive(now, sender, burst, is_destination=self._is_bs)
+
+    def data_sent(self, now: float, tx: Transmission) -> None:
+        self.radio.sent(now, tx)
+
+    def data_link_failed(self, now: float, tx: Transmission) -> None:
+        self.radio.link_failed(now, tx)
+        self.routing.on_link_break(now, tx.next_hop)
+
+    def start_source(self, now: float) -> None:
+        """This node streams data to the BS from now on: its flow (id = its node id)."""
+        if self._source:
+            return
+        self._source = True
+        self.radio.start_flow(now, self.node_id, self.params.radio.data_rate_mbps)
+        self._record(now, "flow_started", flow=self.node_id)
+        self.routing.start_flow(now, self.node_id)
+
+    def radio_off(self, now: float) -> None:
+        """The node has died: whatever its radio still held is lost (fate ``link``)."""
+        for burst in self.radio.queue.drain():
+            self.radio.ledger.settle(LINK, burst, now)
+        self._source = False
+
+    # --- timers -----------------------------------------------------------------------------
 
     def _mesh_deadline(self) -> float:
-        t = min(self._next_pheromone, self._next_hello)
+        t = min(self._next_pheromone, self._next_hello, self.routing.get_timer())
         nb = self.neighbours.get_timer()
         return t if nb is None else min(t, nb)
 
@@ -65,12 +161,14 @@ class MeshNode:
         return self._mesh_deadline()
 
     def _mesh_timers(self, now: float) -> None:
-        """Pheromone steps, neighbour expiry and the Hello, in that order."""
+        """Pheromone steps, neighbour expiry, routing timers and the Hello, in that order."""
         p = self.params
         while now + 1e-9 >= self._next_pheromone:
             self.pheromone.evaporate_and_diffuse(self._own_cell())
             self._next_pheromone += p.pheromone_period_s
         self.neighbours.handle_timer(now)
+        if now + 1e-9 >= self.routing.get_timer():
+            self.routing.handle_timer(now)
         if now + 1e-9 >= self._next_hello:
             hello = self._make_hello(now)
             if hello is not None:
@@ -91,6 +189,21 @@ class MeshNode:
         """This node's Hello now, or None when it has nothing to say yet."""
         raise NotImplementedError
 
+    # --- outputs ----------------------------------------------------------------------------
+
     def frames_to_send(self) -> list[Frame]:
         out, self._frames = self._frames, []
+        routed = self.routing.frames_to_send()
+        if routed:
+            out.extend(routed)
+        return out
+
+    def _record(self, now: float, kind: str, **details: object) -> None:
+        self._records.append(Record(now, self.node_id, kind, dict(details)))
+
+    def records(self) -> list[Record]:
+        out, self._records = self._records, []
+        routed = self.routing.records()
+        if routed:
+            out.extend(routed)
         return out

@@ -12,6 +12,9 @@ from uav_agent.mobility.bscap import BscapParams
 from uav_agent.mobility.concov import ConcovParams
 from uav_agent.mobility.grid import Grid, Vec2
 from uav_agent.mobility.random_waypoint import RandomWaypointParams
+from uav_agent.radio.layer import RadioParams
+from uav_agent.routing.base import RoutingParams
+from uav_agent.routing.metrics import PipeCostParams
 
 
 @dataclass(frozen=True, slots=True)
@@ -42,6 +45,15 @@ class AgentParams:
     loiter_radius_m: float = 100.0
     """Radius a target UAV circles its target at, metres."""
     start_time_s: float = 0.0
+    routing: RoutingParams = field(default_factory=RoutingParams)
+    radio: RadioParams = field(default_factory=RadioParams)
+    metrics_window: tuple[float, float] = (1000.0, 3000.0)
+    """Packets generated in this window are the ones the metrics count (accounting only)."""
+    mask_half_cells: tuple[int, int] = (10, 5)
+    """TC-Pipe mask: cells each side of the centre along its long and short sides."""
+    energy_threshold_pct: float = 20.0
+    """En_th: below it a UAV leaves routes (and with ``return_to_bs`` flies home)."""
+    return_to_bs_below_threshold: bool = False
 
 
 def agent_params_from_scenario(s: Scenario) -> AgentParams:
@@ -93,6 +105,46 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
             **avoidance,
         )
     h = s.hello
+    r = s.routing
+    radio = s.radio
+    routing = RoutingParams(
+        scheme=str(r.scheme.value),
+        cost=PipeCostParams(
+            w1=r.w1,
+            w2=r.w2,
+            alpha=r.alpha,
+            hc_slack=r.hc_slack,
+            ttl_s=radio.ttl_s,
+            en_th_pct=r.en_th_pct,
+            delta_e_pct=s.delta_e_pct,
+        ),
+        grid=grid,
+        radio_range_m=s.world.radio_range_m,
+        llt_cap_s=r.llt_cap_s,
+        bs_position=bs,
+        pipe_hops=r.pipe_hops,
+        notify_period_s=r.notify_period_s,
+        rrep_window_s=r.rrep_window_s,
+        bs_answer_window_s=r.bs_answer_window_s,
+        discovery_timeout_s=r.discovery_timeout_s,
+        rreq_retries=r.rreq_retries,
+        rreq_cache_s=r.rreq_cache_s,
+        tc_threshold=r.tc_threshold,
+        mask_range_factor=r.mask_range_factor,
+        active_link_window_s=h.period_s,
+    )
+    radio_params = RadioParams(
+        channel_rate_mbps=radio.channel_rate_mbps,
+        packet_bytes=radio.packet_bytes,
+        ttl_s=radio.ttl_s,
+        data_rate_mbps=radio.data_rate_mbps,
+        queue_limit_packets=radio.queue_limit_packets,
+        interference_hops=radio.interference_hops,
+        min_control_slots=radio.min_control_slots,
+        mac_retry_limit=radio.mac_retry_limit,
+        mac_frame_s=radio.mac_frame_s,
+        active_link_window_s=h.period_s,
+    )
     return AgentParams(
         grid=grid,
         bs_position=bs,
@@ -115,4 +167,10 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
         loiter_radius_m=s.swarm.loiter_radius_m,
         control_period_s=m.control_period_s,
         aim_beyond_m=m.aim_beyond_m,
+        routing=routing,
+        radio=radio_params,
+        metrics_window=(s.run.metrics_start_s, s.run.metrics_end_s),
+        mask_half_cells=s.mask_half_cells,
+        energy_threshold_pct=r.en_th_pct,
+        return_to_bs_below_threshold=s.energy.return_to_bs,
     )

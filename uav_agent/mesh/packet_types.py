@@ -51,6 +51,8 @@ class PacketType(IntEnum):
     DATA = 6
     ACK = 7
     PHEROMONE_MAP = 8
+    ROUTE_SETUP = 9
+    DATA_BURST = 10
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,4 +1,5 @@
-"""Wire formats of the routing packets: RREQ, RREP, RERR, Notify_Source, data and link ACK.
+"""Wire formats of the routing packets: RREQ, RREP, RERR, Notify_Source, route setup, data
+and link ACK.
 
 Every packet is the common 5-byte header (:mod:`uav_agent.mesh.packet_types`) plus a body
 drawn in each class's docstring; all multi-byte fields are big-endian, and SI values travel
@@ -419,3 +420,61 @@ class LinkAck:
         packet = cls(r.u16("acker_id"), r.u32("frame_seq"))
         r.done()
         return packet
+
+
+@dataclass(frozen=True, slots=True)
+class RouteSetup:
+    """Route setup / switch: the source installs ``route`` hop by hop toward the BS.
+
+    Sent by the source to ``route[1]`` and forwarded along ``route``; each node on it sets
+    its next hop for ``flow_id`` to the node after it (and its previous hop to the node
+    before it). ``setup_id`` increases per setup of a flow, so a node keeps only the newest.
+
+    Body (9 + 2 n bytes)::
+
+        off size field            encoding
+          0    2 flow_id          u16, the flow (its source's id)
+          2    2 source_id        u16
+          4    4 setup_id         u32, per-flow setup number
+          8    1 n                u8, ids in route
+          9   2n route            u16 each, source first, BS last
+    """
+
+    flow_id: int
+    source_id: int
+    setup_id: int
+    route: tuple[int, ...]
+
+    NAME = "RouteSetup"
+
+    def encode(self) -> bytes:
+        w = Writer(self.NAME)
+        w.u16(self.flow_id, "flow_id")
+        w.u16(self.source_id, "source_id")
+        w.u32(self.setup_id, "setup_id")
+        _put_ids(w, self.route, "route")
+        return frame(PacketType.ROUTE_SETUP, w.getvalue())
+
+    @classmethod
+    def decode(cls, data: Data) -> RouteSetup:
+        r = Reader(unframe(data, PacketType.ROUTE_SETUP), cls.NAME)
+        packet = cls(
+            flow_id=r.u16("flow_id"),
+            source_id=r.u16("source_id"),
+            setup_id=r.u32("setup_id"),
+            route=_get_ids(r, "route"),
+        )
+        r.done()
+        return packet
+
+
+ControlPacket = Rreq | Rrep | Rerr | NotifySource | RouteSetup
+"""The packets a routing scheme consumes (``RoutingScheme.on_packet``)."""
+
+CONTROL_DECODERS: dict[PacketType, type[Rreq | Rrep | Rerr | NotifySource | RouteSetup]] = {
+    PacketType.RREQ: Rreq,
+    PacketType.RREP: Rrep,
+    PacketType.RERR: Rerr,
+    PacketType.NOTIFY_SOURCE: NotifySource,
+    PacketType.ROUTE_SETUP: RouteSetup,
+}

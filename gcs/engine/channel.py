@@ -1,0 +1,83 @@
+"""The engine's data plane: the TDMA channel over the nodes' radio layers.
+
+Once a MAC frame (``radio.mac_frame_s``) every node with data work (a CBR source, or
+packets queued) generates its due packets and drops expired ones; the nodes with a backlog
+share the frame's slots by the demand-based rule of :mod:`uav_agent.radio.tdma`, contending
+with the nodes within two hops of them in the true unit-disk graph; each node sends what its
+share allows, EDF, to the next hop its routing names. A transmission is acknowledged exactly
+when the next hop is alive and within R (ground truth: this is the radio model); otherwise
+the sender's radio layer drops it after its retries and its routing hears of a link break.
+Packets received in a frame are forwarded in a later frame.
+
+This is one of the two places the engine uses ground truth (the other is the metrics): the
+nodes never see it, they only see acknowledgements and received bursts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from uav_agent.core.mesh_node import MeshNode
+from uav_agent.radio.burst import DataBurst
+from uav_agent.radio.layer import RadioParams
+from uav_agent.radio.tdma import conflict_matrix, demand_shares
+
+
+class DataChannel:
+    """TDMA frames for ``nodes`` (index = node id: 0 the BS, then the UAVs)."""
+
+    def __init__(self, nodes: Sequence[MeshNode], radio: RadioParams, radius_m: float) -> None:
+        self.nodes = nodes
+        self.radio = radio
+        self.radius_m = radius_m
+        self.slots = radio.slots_per_frame
+        self.busy: set[int] = set()
+        """Nodes that may have data work: sources and nodes that received data."""
+        self.frames = 0
+        self.tx_bits = np.zeros(len(nodes))
+        """Data bits each node has transmitted (for the transmit energy)."""
+
+    def add_source(self, node: int) -> None:
+        self.busy.add(node)
+
+    def frame(
+        self, t: float, positions: npt.NDArray[np.float64], alive: npt.NDArray[np.bool_]
+    ) -> set[int]:
+        """Run one MAC frame at ``t``; return the nodes whose state it touched."""
+        if not self.busy:
+            return set()
+        self.frames += 1
+        nodes = self.nodes
+        active = sorted(k for k in self.busy if alive[k])
+        for k in active:
+            nodes[k].data_tick(t)
+        backlogged = [k for k in active if nodes[k].radio.backlog() > 0]
+        touched = set(active)
+        if backlogged:
+            idx = np.asarray(backlogged)
+            conflict = conflict_matrix(positions[idx], positions[alive], self.radius_m)
+            backlog = np.asarray([nodes[k].radio.backlog() for k in backlogged])
+            shares = demand_shares(backlog, conflict, self.slots, self.radio.min_control_slots)
+            arrivals: list[tuple[int, int, DataBurst]] = []
+            r2 = self.radius_m * self.radius_m
+            bits = self.radio.packet_bytes * 8
+            n = len(nodes)
+            for k, share in zip(backlogged, shares.tolist(), strict=True):
+                sender = nodes[k]
+                for tx in sender.data_serve(t, share):
+                    j = tx.next_hop
+                    d = positions[k] - positions[j] if 0 <= j < n else None
+                    if d is not None and alive[j] and float(d @ d) <= r2:
+                        sender.data_sent(t, tx)
+                        self.tx_bits[k] += tx.burst.count * bits
+                        arrivals.append((j, k, tx.burst))
+                    else:
+                        sender.data_link_failed(t, tx)
+            for j, k, burst in arrivals:
+                nodes[j].data_receive(t, k, burst)
+                touched.add(j)
+        self.busy = {k for k in self.busy | touched if alive[k] and nodes[k].has_data_work()}
+        return touched
