@@ -190,6 +190,9 @@ routing:
   rreq_retries: 2  # [-] >= 0
   # Lifetime of an (origin, RREQ id) entry for duplicate suppression.
   rreq_cache_s: 6.0  # [s] > 0
+  # A pipe search weighs at most this many routes, fewest hops first (a dense pipe holds far
+  # more within the hop slack).
+  max_pipe_routes: 64  # [routes] >= 1
   # TC-Pipe Th: a route node with <= Th other neighbours announces a mask.
   tc_threshold: 2  # [-] >= 0
   # Mask side L = factor * R; the mask is 2L x L (paper: L = R).

@@ -257,6 +257,15 @@ class RoutingConfig:
     rreq_cache_s: Annotated[
         float, Param("s", "Lifetime of an (origin, RREQ id) entry for duplicate suppression.", gt=0)
     ] = 6.0
+    max_pipe_routes: Annotated[
+        int,
+        Param(
+            "routes",
+            "A pipe search weighs at most this many routes, fewest hops first (a dense pipe "
+            "holds far more within the hop slack).",
+            ge=1,
+        ),
+    ] = 64
     tc_threshold: Annotated[
         int,
         Param("1", "TC-Pipe Th: a route node with <= Th other neighbours announces a mask.", ge=0),

@@ -131,6 +131,7 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
         rreq_cache_s=r.rreq_cache_s,
         tc_threshold=r.tc_threshold,
         mask_range_factor=r.mask_range_factor,
+        max_pipe_routes=r.max_pipe_routes,
         active_link_window_s=h.period_s,
     )
     radio_params = RadioParams(

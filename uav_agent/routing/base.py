@@ -75,6 +75,8 @@ class RoutingParams:
     CBR data, so any quiet means the flow moved elsewhere)."""
     active_link_window_s: float = 2.0
     """A link is active if it carried data within this long (the Hello period; for IL)."""
+    max_pipe_routes: int = 64
+    """A pipe search weighs at most this many routes, fewest hops first."""
     retry_backoff_s: float = 10.0
     """After a failed discovery the source waits this long before trying again."""
     bs_position: Vec2 = (3000.0, 200.0)

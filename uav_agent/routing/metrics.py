@@ -255,26 +255,45 @@ def select_route(
     return chosen, costs
 
 
-def pipe_routes(graph: nx.Graph, source: NodeId, dest: NodeId, hc_slack: int) -> list[Path]:
-    """All simple paths from ``source`` to ``dest`` with ``HC <= HC_min + hc_slack``.
+def pipe_routes(
+    graph: nx.Graph, source: NodeId, dest: NodeId, hc_slack: int, limit: int | None = None
+) -> list[Path]:
+    """The simple paths from ``source`` to ``dest`` with ``HC <= HC_min + hc_slack``.
 
     ``graph`` is the pipe (undirected; nodes are ids). ``HC_min`` is the BFS hop distance.
     The order is deterministic: by hop count, then lexicographically by node tuple. No
     path gives ``[]``.
 
+    ``limit`` bounds the search to that many paths, fewest hops first (Yen's algorithm,
+    ``networkx.shortest_simple_paths``). Why: a dense pipe around a long route holds
+    hundreds of thousands of paths within the slack, and listing them all costs seconds per
+    Notify_Source; the cost of eq. 4 grows with HC, so the best routes are among the
+    shortest. Among paths of the same hop count at the limit, Yen's order (deterministic for
+    a graph built in a deterministic order) decides which are kept. None: every path.
+
     Raises:
-        ValueError: ``source == dest`` or ``hc_slack < 0``.
+        ValueError: ``source == dest``, ``hc_slack < 0`` or ``limit < 1``.
         networkx.NodeNotFound: ``source`` or ``dest`` is not in the graph.
     """
-    if source == dest or hc_slack < 0:
-        raise ValueError(f"pipe_routes: need source != dest and hc_slack >= 0 ({hc_slack})")
+    if source == dest or hc_slack < 0 or (limit is not None and limit < 1):
+        raise ValueError(
+            f"pipe_routes: need source != dest, hc_slack >= 0 ({hc_slack}), limit >= 1 ({limit})"
+        )
     try:
         hc_min = int(nx.shortest_path_length(graph, source, dest))
     except nx.NetworkXNoPath:
         return []
-    paths: list[Path] = [
-        tuple(p) for p in nx.all_simple_paths(graph, source, dest, cutoff=hc_min + hc_slack)
-    ]
+    paths: list[Path]
+    if limit is None:
+        paths = [
+            tuple(p) for p in nx.all_simple_paths(graph, source, dest, cutoff=hc_min + hc_slack)
+        ]
+    else:
+        paths = []
+        for p in nx.shortest_simple_paths(graph, source, dest):
+            if len(p) - 1 > hc_min + hc_slack or len(paths) >= limit:
+                break
+            paths.append(tuple(p))
     return sorted(paths, key=lambda p: (len(p), p))
 
 

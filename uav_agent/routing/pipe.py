@@ -312,7 +312,7 @@ class PipeRouting(ReactiveRouting):
         if reason is None:
             flow.admissible = True
             return
-        chosen, _ = best_route(admissible, self.me, self.bs, cost)
+        chosen, _ = best_route(admissible, self.me, self.bs, cost, self.params.max_pipe_routes)
         if chosen is None:
             if flow.admissible:
                 self._record_break(now, flow, "no_valid_route")
@@ -333,7 +333,9 @@ class PipeRouting(ReactiveRouting):
                 without_nodes=trigger.cut_nodes,
                 without_links=trigger.cut_links,
             )
-            chosen, _ = best_route(graph, self.me, self.bs, self.params.cost)
+            chosen, _ = best_route(
+                graph, self.me, self.bs, self.params.cost, self.params.max_pipe_routes
+            )
             if chosen is not None:
                 self._set_up(now, flow, chosen.nodes, "repair", admissible=True)
                 return

@@ -189,13 +189,18 @@ def route_metrics_in(graph: nx.Graph, route: Path) -> RouteMetrics:
 
 
 def best_route(
-    admissible: nx.Graph, source: int, dest: int, cost: PipeCostParams
+    admissible: nx.Graph,
+    source: int,
+    dest: int,
+    cost: PipeCostParams,
+    limit: int | None = None,
 ) -> tuple[CandidateRoute | None, dict[Path, float]]:
-    """The least-cost route of the (pruned) pipe, by eq. 4 over every route with
-    ``HC <= HC_min + hc_slack``; None when the pipe joins no route."""
+    """The least-cost route of the (pruned) pipe, by eq. 4 over the routes with
+    ``HC <= HC_min + hc_slack`` (at most ``limit`` of them, fewest hops first; see
+    :func:`~uav_agent.routing.metrics.pipe_routes`); None when the pipe joins no route."""
     if source == dest or source not in admissible or dest not in admissible:
         return None, {}
-    paths = pipe_routes(admissible, source, dest, cost.hc_slack)
+    paths = pipe_routes(admissible, source, dest, cost.hc_slack, limit)
     candidates = [CandidateRoute(p, route_metrics_in(admissible, p)) for p in paths]
     return select_route(candidates, cost)
 
