@@ -224,7 +224,7 @@ radio:
   mac_retry_limit: 3  # [-] >= 0
   # TDMA frame: slots are shared out once a frame, and a packet crosses at most one hop a frame
   # (so delay is quantised to this per hop).
-  mac_frame_s: 0.05  # [s] in (0, 1]
+  mac_frame_s: 0.1  # [s] in (0, 1]
 
 # Battery model, in percent (decision: the paper gives no numbers).
 energy:

@@ -37,8 +37,8 @@ def test_params_defaults_and_derived() -> None:
         2.0,
     )
     assert (p.queue_limit_packets, p.interference_hops, p.min_control_slots) == (10000, 2, 1)
-    assert (p.mac_retry_limit, p.mac_frame_s, p.active_link_window_s) == (3, 0.05, 2.0)
-    assert p.slots_per_frame == pytest.approx(45.833333333333)
+    assert (p.mac_retry_limit, p.mac_frame_s, p.active_link_window_s) == (3, 0.1, 2.0)
+    assert p.slots_per_frame == pytest.approx(91.666666666667)
     assert p.slot_s == pytest.approx(12000 / 11e6)
     with pytest.raises(dataclasses.FrozenInstanceError):
         p.ttl_s = 1.0  # type: ignore[misc]
@@ -89,12 +89,12 @@ def test_restart_with_new_rate_continues_numbering() -> None:
 
 
 def test_grant_carries_fractions() -> None:
-    r = layer()
+    r = layer(mac_frame_s=0.05)
     assert [r.grant(0.4) for _ in range(5)] == [0, 0, 1, 0, 1]
-    r = layer()
+    r = layer(mac_frame_s=0.05)
     # Credit 45.83 -> 45 (0.83 left), 46.67 -> 46, 46.5, 46.33, 46.17, 46.0: 275 in 6 frames.
     assert [r.grant(45.833333333333336) for _ in range(6)] == [45, 46, 46, 46, 46, 46]
-    r = layer()
+    r = layer(mac_frame_s=0.05)
     assert r.grant(1000.0) == 91  # capped at 2 frames: floor(91.67)
     assert r.grant(0.0) == 0  # and the cap dropped the rest
     assert r.grant(-3.0) == 0

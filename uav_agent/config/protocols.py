@@ -327,7 +327,7 @@ class RadioConfig:
             gt=0,
             le=1,
         ),
-    ] = 0.05
+    ] = 0.1
 
     @property
     def packet_bits(self) -> int:

@@ -50,7 +50,7 @@ class RadioParams:
     interference_hops: int = 2
     min_control_slots: int = 1
     mac_retry_limit: int = 3
-    mac_frame_s: float = 0.05
+    mac_frame_s: float = 0.1
     active_link_window_s: float = 2.0
 
     def __post_init__(self) -> None:
@@ -79,7 +79,7 @@ class RadioParams:
 
     @property
     def slots_per_frame(self) -> float:
-        """Data slots in a MAC frame (45.83 at 0.05 s, 11 Mbit/s, 1500 B)."""
+        """Data slots in a MAC frame (91.67 at 0.1 s, 11 Mbit/s, 1500 B)."""
         return slots_per_frame(self.mac_frame_s, self.channel_rate_mbps * 1e6, self.packet_bytes)
 
 

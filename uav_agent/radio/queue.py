@@ -8,7 +8,7 @@ per-packet queue would: by ``(deadline, flow_id, seq)``.
 Why burst-granular is the default: flows that share a relay arrive interleaved, and exact
 EDF would cut their bursts into single packets, so a shared route would cost the engine one
 object per packet (hundreds a second per flow). Serving a burst whole moves a packet by at
-most the span of the bursts ahead of it (one MAC frame of generation, 50 ms by default),
+most the span of the bursts ahead of it (one MAC frame of generation, 100 ms by default),
 against a 3 s TTL; the counts stay exact either way.
 
 Exact mode: Every flow has its
