@@ -451,9 +451,9 @@ class SwarmEngine:
             route = a.routing.active_route(a.node_id)
             if route:
                 routes[str(a.node_id)] = list(route)
-                pipe = getattr(a.routing, "pipe_nodes", None)
-                if callable(pipe):
-                    pipes[str(a.node_id)] = sorted(int(x) for x in pipe(a.node_id))
+                pipe = a.routing.pipe_nodes(a.node_id)
+                if pipe:
+                    pipes[str(a.node_id)] = list(pipe)
         half_long, half_short = self.params.mask_half_cells
         masks = []
         for k, node in enumerate(self.nodes):

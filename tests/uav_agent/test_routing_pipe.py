@@ -21,6 +21,7 @@ from tests.uav_agent.routing_net import RoutingNet
 from tests.uav_agent.test_routing_aodv import DIAMOND, T0
 from uav_agent.mesh.routing_packets import NotifySource, Rerr, RouteSetup, Rrep, Rreq
 from uav_agent.routing.base import FlowState, RoutingParams
+from uav_agent.routing.pipe import PipeRouting
 
 SB = math.hypot(550.0, 700.0)  # 890.2247: S-A, S-B, A-BS, B-BS
 ENERGIES = {1: 90.0, 2: 80.0, 3: 50.0, 4: 90.0, 5: 90.0}
@@ -188,6 +189,11 @@ def test_notify_source_reaches_the_source_with_the_pipe() -> None:
     # Route nodes announce their per-neighbour lists (S on the route: A, B, C, D).
     assert [e.node_id for e in net.hellos[1].neighbours] == [2, 3, 4, 5]
     assert {e.node_id for e in net.hellos[1].neighbours if e.link_active} == {3}
+    # The source shows the pipe of its last Notify_Source (the engine's map snapshot).
+    source = net.routing[1]
+    assert isinstance(source, PipeRouting)
+    assert source.pipe_nodes(1) == (0, 1, 2, 3, 4, 5)
+    assert source.pipe_nodes(99) == ()
 
 
 def test_lifetime_below_ttl_switches_inside_the_pipe_without_a_break() -> None:

@@ -187,6 +187,10 @@ class RoutingScheme(ABC):
         """TC-Pipe: the mask this node announces in its Hello now, or None."""
         return None
 
+    def pipe_nodes(self, flow_id: int) -> tuple[int, ...]:
+        """Pipe schemes: the pipe of the source's flow as last reported (empty otherwise)."""
+        return ()
+
     def relay_point(self, now: float) -> Vec2 | None:
         """Relay: the point this node must loiter at as a relay, or None (keep covering)."""
         return None

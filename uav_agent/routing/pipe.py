@@ -287,6 +287,15 @@ class PipeRouting(ReactiveRouting):
         self._send(RouteSetup(flow.flow_id, self.me, setup_id, route), route[1])
         self._route_changed(now)
 
+    def pipe_nodes(self, flow_id: int) -> tuple[int, ...]:
+        """The pipe of the source's flow as its last Notify_Source drew it (ids, ascending;
+        empty before the first). For displays and the engine's map snapshot."""
+        flow = self.sources.get(flow_id)
+        if flow is None or flow.notify is None:
+            return ()
+        ids = {n.node_id for n in flow.notify.nodes} | set(flow.notify.route)
+        return tuple(sorted(ids))
+
     def _snapshot(self, now: float, notify: NotifySource) -> PipeSnapshot:
         nodes, links = pipe_region(self.node, now, self.params, self.interfering_links(now))
         return PipeSnapshot.from_notify(notify, now, self.me, nodes, links)
