@@ -106,3 +106,38 @@ def test_routing_runs_are_reproducible() -> None:
     assert [(r.time_s, r.node_id, r.kind) for r in a.records] == [
         (r.time_s, r.node_id, r.kind) for r in b.records
     ]
+
+
+def test_a_relay_that_leaves_breaks_the_route_and_another_relay_takes_over() -> None:
+    # Two relays between the source and the BS; relay 2 flies off at 60 s (jumps 3 km away
+    # in the script): the link break is detected by the missing acknowledgement, packets in
+    # flight are lost as "link", and the flow comes back over relay 3.
+    base = [(3000.0, 1550.0), (3000.0, 900.0), (3100.0, 880.0)]
+    far = [(500.0 + 100 * k, 5500.0) for k in range(5)]
+
+    def script(t: float) -> tuple[Array, Array]:
+        pts = list(base)
+        if t >= 60.0:
+            pts[1] = (6000.0, 3000.0)
+        pos = np.asarray(pts + far, dtype=np.float64)
+        return pos, np.zeros_like(pos)
+
+    s = scenario(
+        "routing.scheme=aodv",
+        "radio.data_rate_mbps=1.0",
+        "run.duration_s=120",
+        "run.metrics_end_s=120",
+    )
+    result = SwarmEngine(s, 2, options=EngineOptions(script=script)).run()
+    kinds = [(r.kind, r.details.get("route")) for r in result.records if r.kind.startswith("route")]
+    ups = [route for kind, route in kinds if kind == "route_up"]
+    # The flood reaches the BS first through the lower id: relay 2, until it leaves.
+    assert ups[0] == [1, 2, 0]
+    assert ups[-1] == [1, 3, 0]
+    breaks = [r for r in result.records if r.kind == "route_break"]
+    assert [b.details["reason"] for b in breaks] == ["link"]
+    assert 59.8 < breaks[0].time_s <= 60.0
+    t = totals(result)
+    assert t["link"] > 0
+    assert t["generated"] == sum(t[f] for f in FATES)
+    assert result.metrics.scalars["pdr"] > 80.0
