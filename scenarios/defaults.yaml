@@ -199,7 +199,8 @@ routing:
   mask_range_factor: 1.0  # [-] > 0
   # Link lifetime when relative velocity is near zero.
   llt_cap_s: 300.0  # [s] > 0
-  # En_th: nodes at or below it neither forward RREQs nor stay on routes.
+  # En_th: under the Pipe schemes nodes at or below it neither forward RREQs nor stay on routes
+  # (AODV and Relay, the baselines, have no energy rule).
   en_th_pct: 20.0  # [%] in [0, 100]
   # delta_e = factor * per-second drain in level flight (paper: twice).
   delta_e_factor: 2.0  # [-] >= 0
@@ -238,7 +239,7 @@ energy:
   speed_drain_pct_per_m: 0.00025  # [%/m] >= 0
   # Extra drain per unit of excess load factor 1 / cos(bank) - 1.
   bank_drain_pct_per_s: 0.005  # [%/s] >= 0
-  # Drain per megabit transmitted (data and control).
+  # Drain per megabit of data transmitted (control traffic is negligible).
   tx_drain_pct_per_mbit: 2.5e-05  # [%/Mbit] >= 0
-  # Whether a UAV below En_th flies back to the BS (it always leaves routes).
+  # Whether a UAV below En_th flies back to the BS (and leaves routes under Pipe).
   return_to_bs: false  # [-] true or false

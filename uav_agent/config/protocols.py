@@ -281,7 +281,8 @@ class RoutingConfig:
         float,
         Param(
             "%",
-            "En_th: nodes at or below it neither forward RREQs nor stay on routes.",
+            "En_th: under the Pipe schemes nodes at or below it neither forward RREQs nor stay on "
+            "routes (AODV and Relay, the baselines, have no energy rule).",
             ge=0,
             le=100,
         ),

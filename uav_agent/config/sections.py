@@ -243,11 +243,16 @@ class EnergyConfig:
         Param("%/s", "Extra drain per unit of excess load factor 1 / cos(bank) - 1.", ge=0),
     ] = 0.005
     tx_drain_pct_per_mbit: Annotated[
-        float, Param("%/Mbit", "Drain per megabit transmitted (data and control).", ge=0)
+        float,
+        Param(
+            "%/Mbit", "Drain per megabit of data transmitted (control traffic is negligible).", ge=0
+        ),
     ] = 2.5e-5
     return_to_bs: Annotated[
         bool,
-        Param("1", "Whether a UAV below En_th flies back to the BS (it always leaves routes)."),
+        Param(
+            "1", "Whether a UAV below En_th flies back to the BS (and leaves routes under Pipe)."
+        ),
     ] = False
 
     def drain_pct_per_s(
