@@ -1,0 +1,348 @@
+"""The emulated mesh between agent processes: radio frames over Zenoh, with a range gate.
+
+Every frame travels in a :mod:`~uav_agent.adapters.mesh_envelope` envelope. A broadcast is
+published on the key of the sender's cell, ``{prefix}/cell/{ix}/{iy}`` (cells of ``cell_m``,
+1 km by default); a node subscribes to the 3 x 3 cells around its own, so every sender
+within ``radius_m <= cell_m`` is heard wherever the cell borders fall. A unicast is published
+on ``{prefix}/node/{dest}``; every node subscribes to its own node key. The receiver keeps a
+frame only if the sender's position in the envelope lies within ``radius_m`` of its own.
+
+Threading: every subscriber has a FIFO channel handler, so Zenoh's threads only enqueue
+samples; :meth:`ZenohMesh.poll` drains them on the caller's thread, the one that runs the
+agent core. A ``ZenohMesh`` is not thread-safe: use it from that one thread.
+
+Closing: a live subscriber keeps Zenoh's runtime busy and can hang the interpreter at exit.
+Call :meth:`ZenohMesh.close` (or use it as a context manager); there is no ``__del__``.
+``docs/mesh.md`` has the full story.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from collections import Counter
+from collections.abc import Callable
+from types import TracebackType
+from typing import Self, TypeAlias
+
+import zenoh
+
+from uav_agent.adapters.mesh_envelope import (
+    BROADCAST,
+    Envelope,
+    EnvelopeError,
+    decode,
+)
+from uav_agent.core.io import Frame
+from uav_agent.mobility.grid import Vec2
+
+log = logging.getLogger(__name__)
+
+MeshCell: TypeAlias = tuple[int, int]
+"""A mesh cell, ``(ix, iy)``: ``floor(east / cell_m), floor(north / cell_m)``."""
+
+_Subscriber: TypeAlias = "zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]]"
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+DEFAULT_CAPACITY = 4096
+"""Samples each subscriber's FIFO holds. A full FIFO blocks Zenoh's receive thread for the
+whole session (every key stalls) until :meth:`ZenohMesh.poll` drains it."""
+
+MODES = ("peer", "client")
+_PEER_LISTEN = "tcp/127.0.0.1:0"
+_U32_MOD = 2**32
+
+
+def zenoh_config(mode: str, *, listen: list[str], connect: list[str]) -> zenoh.Config:
+    """A Zenoh configuration with exactly these endpoints and multicast scouting off."""
+    config = zenoh.Config()
+    config.insert_json5("mode", json.dumps(mode))
+    config.insert_json5("listen/endpoints", json.dumps(listen))
+    config.insert_json5("connect/endpoints", json.dumps(connect))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    return config
+
+
+def open_router(listen: str = DEFAULT_ENDPOINT) -> zenoh.Session:
+    """A Zenoh router session listening on ``listen`` only (the ground station hosts it).
+
+    The caller owns the session and closes it (:func:`close_session`), after the meshes
+    that use it.
+    """
+    log.info("zenoh router listening on %s", listen)
+    return zenoh.open(zenoh_config("router", listen=[listen], connect=[]))
+
+
+def _release(release: Callable[[], object]) -> None:
+    """Call a Zenoh ``undeclare`` or ``close``: their stubs are unannotated (untyped)."""
+    release()
+
+
+def close_session(session: zenoh.Session) -> None:
+    """Close a Zenoh session (a typed wrapper: ``Session.close`` is unannotated)."""
+    _release(session.close)
+
+
+def cell_of(position: Vec2, cell_m: float) -> MeshCell:
+    """The mesh cell holding ``position``."""
+    return (math.floor(position[0] / cell_m), math.floor(position[1] / cell_m))
+
+
+def neighbourhood(cell: MeshCell) -> frozenset[MeshCell]:
+    """The 3 x 3 cells centred on ``cell``."""
+    ix, iy = cell
+    return frozenset((ix + dx, iy + dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1))
+
+
+def _check_prefix(prefix: str) -> None:
+    chunks = prefix.split("/")
+    if not prefix or any(not chunk for chunk in chunks):
+        raise ValueError(f"mesh prefix {prefix!r}: empty chunk (no leading, trailing or '//')")
+    if any(ch in prefix for ch in "*$#?"):
+        raise ValueError(f"mesh prefix {prefix!r}: wildcards and '$#?' are not allowed")
+
+
+class ZenohMesh:
+    """One node's emulated radio: publishes its frames, gates and returns what it hears.
+
+    ``endpoint`` is the router to connect to (``"tcp/HOST:PORT"``); or pass an open
+    ``session`` instead (the caller then owns it: :meth:`close` leaves it open). ``mode``
+    is ``"client"`` (everything goes through the router, nothing listens) or ``"peer"``
+    (also listens on a loopback port and may link to other local peers directly).
+    ``position``, if given, subscribes to the cells around it at once; otherwise the first
+    :meth:`update_position` or :meth:`poll` does.
+    """
+
+    def __init__(
+        self,
+        node_id: int,
+        endpoint: str | None,
+        radius_m: float,
+        *,
+        cell_m: float = 1000.0,
+        prefix: str = "swarm/mesh",
+        session: zenoh.Session | None = None,
+        mode: str = "client",
+        capacity: int = DEFAULT_CAPACITY,
+        position: Vec2 | None = None,
+    ) -> None:
+        if not 0 <= node_id < BROADCAST:
+            raise ValueError(f"node id {node_id} outside 0..{BROADCAST - 1}")
+        if not (math.isfinite(cell_m) and cell_m > 0.0):
+            raise ValueError(f"cell_m {cell_m} must be a positive number")
+        if not (math.isfinite(radius_m) and 0.0 < radius_m <= cell_m):
+            raise ValueError(
+                f"radius_m {radius_m} must be in (0, cell_m={cell_m}]: "
+                "the 3 x 3 cell subscription only covers one cell's width around a node"
+            )
+        if mode not in MODES:
+            raise ValueError(f"mode {mode!r}: expected one of {', '.join(MODES)}")
+        if capacity < 1:
+            raise ValueError(f"capacity {capacity} must be at least 1")
+        _check_prefix(prefix)
+        if (session is None) == (endpoint is None):
+            raise ValueError("give a router endpoint or an open session (exactly one)")
+
+        self.node_id = node_id
+        self.radius_m = float(radius_m)
+        self.cell_m = float(cell_m)
+        self.prefix = prefix
+        self.capacity = capacity
+        self.counters: Counter[str] = Counter()
+        self._seq = 0
+        self._closed = False
+        self._cell: MeshCell | None = None
+        self._cell_subs: dict[MeshCell, _Subscriber] = {}
+        self._node_sub: _Subscriber | None = None
+        self._pub_cell: MeshCell | None = None
+        self._pub: zenoh.Publisher | None = None
+        self._owns_session = session is None
+        if session is None:
+            assert endpoint is not None
+            listen = [_PEER_LISTEN] if mode == "peer" else []
+            log.info("node %d: zenoh %s session to %s", node_id, mode, endpoint)
+            session = zenoh.open(zenoh_config(mode, listen=listen, connect=[endpoint]))
+        self._session: zenoh.Session = session
+        try:
+            self._node_sub = self._subscribe(self.node_key(node_id))
+            if position is not None:
+                self.update_position(position)
+        except BaseException:
+            self.close()
+            raise
+
+    # --- keys and state -------------------------------------------------------------------
+
+    def cell_key(self, cell: MeshCell) -> str:
+        return f"{self.prefix}/cell/{cell[0]}/{cell[1]}"
+
+    def node_key(self, node_id: int) -> str:
+        return f"{self.prefix}/node/{node_id}"
+
+    @property
+    def cell(self) -> MeshCell | None:
+        """The cell the subscriptions are centred on (None before the first position)."""
+        return self._cell
+
+    @property
+    def subscribed_cells(self) -> frozenset[MeshCell]:
+        return frozenset(self._cell_subs)
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The Zenoh session (closed with the mesh only if the mesh opened it)."""
+        return self._session
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    # --- the radio ------------------------------------------------------------------------
+
+    def update_position(self, position: Vec2) -> None:
+        """Centre the cell subscriptions on ``position``'s cell (nothing if it is unchanged).
+
+        Moving to a neighbouring cell keeps the cells both neighbourhoods share, declares
+        the new ones first and undeclares the old ones after, so no shared cell goes deaf.
+        """
+        self._check_open()
+        cell = cell_of(position, self.cell_m)
+        if cell == self._cell:
+            return
+        wanted = neighbourhood(cell)
+        for new in sorted(wanted - self._cell_subs.keys()):
+            self._cell_subs[new] = self._subscribe(self.cell_key(new))
+        for old in sorted(self._cell_subs.keys() - wanted):
+            self._undeclare(self._cell_subs.pop(old))
+        log.debug("node %d: cell %s -> %s", self.node_id, self._cell, cell)
+        self._cell = cell
+        self.counters["cell_changes"] += 1
+
+    def send(self, now: float, position: Vec2, frame: Frame) -> None:
+        """Wrap ``frame`` in an envelope (sent at ``now`` from ``position``) and publish it.
+
+        :class:`EnvelopeError` if it does not fit (payload over 65535 bytes, bad position).
+        """
+        self._check_open()
+        envelope = Envelope.make(self.node_id, frame.dest, position, now, self._seq, frame.data)
+        data = envelope.encode()
+        self._seq = (self._seq + 1) % _U32_MOD
+        if frame.dest is None:
+            self._cell_publisher(cell_of(position, self.cell_m)).put(data)
+            self.counters["sent_broadcast"] += 1
+        else:
+            self._session.put(self.node_key(frame.dest), data)
+            self.counters["sent_unicast"] += 1
+
+    def poll(self, now: float, position: Vec2) -> list[tuple[int, bytes]]:
+        """The frames heard since the last poll, as ``(sender, payload)``.
+
+        Drains every subscription (at most ``capacity`` samples each), keeps a frame only
+        if it is well formed, not this node's own, a broadcast or a unicast to this node,
+        and sent from within ``radius_m`` of ``position`` (the receiver's position at
+        ``now``); then moves the subscriptions to ``position``'s cell. Frames come in send
+        order (run-clock send time, then sender id, then frame seq): per subscription that
+        is Zenoh's arrival order, and it keeps each sender's frames in sequence across
+        subscriptions.
+        """
+        self._check_open()
+        heard: list[tuple[int, int, int, bytes]] = []
+        subscribers = list(self._cell_subs.values())
+        if self._node_sub is not None:
+            subscribers.append(self._node_sub)
+        for subscriber in subscribers:
+            for _ in range(self.capacity):
+                sample = subscriber.try_recv()
+                if sample is None:
+                    break
+                envelope = self._accept(sample, position)
+                if envelope is not None:
+                    heard.append(
+                        (envelope.send_time_us, envelope.sender, envelope.seq, envelope.payload)
+                    )
+        heard.sort(key=lambda item: item[:3])
+        self.counters["received"] += len(heard)
+        self.update_position(position)
+        return [(sender, payload) for _, sender, _, payload in heard]
+
+    def _accept(self, sample: zenoh.Sample, position: Vec2) -> Envelope | None:
+        try:
+            envelope = decode(sample.payload.to_bytes())
+        except EnvelopeError as err:
+            self.counters["envelopes_bad"] += 1
+            log.debug("node %d: malformed envelope on %s: %s", self.node_id, sample.key_expr, err)
+            return None
+        if envelope.sender == self.node_id:
+            self.counters["own"] += 1
+            return None
+        if envelope.dest is not None and envelope.dest != self.node_id:
+            self.counters["not_for_me"] += 1
+            return None
+        east, north = envelope.position
+        if math.hypot(east - position[0], north - position[1]) > self.radius_m:
+            self.counters["out_of_range"] += 1
+            return None
+        return envelope
+
+    # --- Zenoh entities -------------------------------------------------------------------
+
+    def _subscribe(self, key: str) -> _Subscriber:
+        return self._session.declare_subscriber(key, zenoh.handlers.FifoChannel(self.capacity))
+
+    def _cell_publisher(self, cell: MeshCell) -> zenoh.Publisher:
+        if self._pub is None or cell != self._pub_cell:
+            if self._pub is not None:
+                self._undeclare(self._pub)
+                self._pub = None
+            self._pub = self._session.declare_publisher(self.cell_key(cell))
+            self._pub_cell = cell
+        return self._pub
+
+    def _undeclare(self, entity: _Subscriber | zenoh.Publisher) -> None:
+        try:
+            _release(entity.undeclare)
+        except zenoh.ZError as err:
+            log.debug("node %d: undeclare failed: %s", self.node_id, err)
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError(f"ZenohMesh of node {self.node_id} is closed")
+
+    # --- closing --------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Undeclare every subscriber and the publisher; close the session if it is ours.
+
+        Idempotent. A session passed in by the caller stays open.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            entities: list[_Subscriber | zenoh.Publisher] = list(self._cell_subs.values())
+            if self._node_sub is not None:
+                entities.append(self._node_sub)
+            if self._pub is not None:
+                entities.append(self._pub)
+            self._cell_subs.clear()
+            self._node_sub = None
+            self._pub = None
+            self._cell = None
+            for entity in entities:
+                self._undeclare(entity)
+        finally:
+            if self._owns_session:
+                _release(self._session.close)
+        log.debug("node %d: zenoh mesh closed", self.node_id)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
