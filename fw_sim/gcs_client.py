@@ -30,6 +30,11 @@ class GcsClient:
         self.conn: Any = mavutil.mavlink_connection(
             url, source_system=sysid, source_component=compid, dialect="ardupilotmega"
         )
+        # mavutil speaks MAVLink 1 until it hears MAVLink 2 (a process-wide switch): give
+        # this connection a MAVLink 2 codec from the first byte, or signing cannot start.
+        self.conn.mav = M.MAVLink(self.conn, srcSystem=sysid, srcComponent=compid)
+        self.conn.WIRE_PROTOCOL_VERSION = "2.0"
+        self.conn.first_byte = False
         self.conn.mav.robust_parsing = True
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True)

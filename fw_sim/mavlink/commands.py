@@ -91,7 +91,13 @@ def _do_reposition(ep: VehicleEndpoint, c: CommandIn, now: float) -> int:
         if not v.set_mode(PlaneMode.GUIDED, now):
             return FAILED
     radius = c.params[2]
-    ok = v.guided_goto(target, now, radius=radius if radius > 0 else None)
+    # ArduPlane: a positive param3 is the loiter radius; param4 0 = clockwise, anything else
+    # counter-clockwise (GCS_MAVLINK_Plane::handle_command_int_do_reposition).
+    if radius > 0:
+        clockwise = c.params[3] == 0 or math.isnan(c.params[3])
+        ok = v.guided_goto(target, now, radius=radius, clockwise=clockwise)
+    else:
+        ok = v.guided_goto(target, now)
     return ACCEPTED if ok else FAILED
 
 
