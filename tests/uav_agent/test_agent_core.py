@@ -9,7 +9,9 @@ from uav_agent.core.agent import Role, UavAgent
 from uav_agent.core.base_station import BaseStation
 from uav_agent.core.io import GoTo, Loiter, Telemetry
 from uav_agent.core.params import AgentParams
-from uav_agent.mesh.hello import Hello
+from uav_agent.mesh.hello import Hello, MaskAnnouncement
+from uav_agent.mobility.mask import MaskOrientation
+from uav_agent.routing.base import RoutingParams
 
 
 def agent(node: int, **kw: object) -> UavAgent:
@@ -127,3 +129,49 @@ def test_whole_map_merge_shares_the_whole_map() -> None:
     for f in frames:
         c.on_frame(t, f.data)
     assert c.counters["maps_ignored"] == 1
+
+
+def test_masks_heard_in_hellos_reach_the_scoring_map_and_lapse_with_the_neighbour() -> None:
+    a = agent(4)
+    fly(a, 0.0, (3000.0, 1000.0))
+    assert a._heard_masks(0.0) is None
+    mask = MaskAnnouncement((30, 15), MaskOrientation.EAST_WEST)
+    hello = Hello(
+        node_id=9,
+        send_time_s=0.0,
+        position=(3000.0, 1550.0),
+        velocity=(0.0, 20.0),
+        patch_centre_cell=(30, 15),
+        patch=(0,) * 25,
+        hop_count=2,
+        energy_pct=90.0,
+        il=0,
+        mask=mask,
+    )
+    a.on_frame(0.0, hello.encode(), 9)
+    grid = a._heard_masks(0.0)
+    assert grid is not None
+    # 21 x 11 cells (east-west long side) centred on (30, 15): [iy, ix].
+    assert grid.sum() == 21 * 11
+    assert grid[15, 20] and grid[15, 40] and not grid[15, 41] and grid[10, 30] and not grid[9, 30]
+    # The neighbour falls silent: its mask goes with it.
+    later = 10.0
+    a.handle_timer(later)
+    assert a._heard_masks(later) is None
+
+
+def test_a_relay_loiters_at_its_point_and_resumes_search_when_released() -> None:
+    a = agent(5, routing=RoutingParams(scheme="relay"))
+    fly(a, 0.0, (3050.0, 950.0))
+    a.handle_timer(0.0)
+    a.commands()
+    point = (3050.0, 950.0)
+    a.routing.relay_point = lambda now: point  # type: ignore[method-assign]
+    a.handle_timer(1.0)
+    cmds = a.commands()
+    assert role(a) is Role.RELAY
+    assert cmds == [Loiter(point, 100.0, 300.0)]
+    a.routing.relay_point = lambda now: None  # type: ignore[method-assign]
+    a.handle_timer(2.0)
+    assert role(a) is Role.SEARCH
+    assert [type(c) for c in a.commands()] == [GoTo]
