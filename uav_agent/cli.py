@@ -1,0 +1,282 @@
+"""``uav-agent``: one UAV's companion-computer process (agent core + MAVLink + Zenoh mesh).
+
+Argument parsing only lives in :func:`main`; :func:`run_agent` does the work from plain
+values, so that a launcher can call it directly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import zenoh
+
+from fw_sim.clock import ScaledClock
+from fw_sim.geo import GeoFrame
+from uav_agent.adapters.mavlink_link import MavlinkLink, MavlinkLinkError
+from uav_agent.adapters.zenoh_mesh import DEFAULT_ENDPOINT, ZenohMesh
+from uav_agent.config import Scenario, ScenarioError, load_scenario
+from uav_agent.core.io import Record
+from uav_agent.process import AgentProcess
+
+log = logging.getLogger("uav_agent")
+records_log = logging.getLogger("uav_agent.records")
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+DESCRIPTION = """\
+Run one UAV's agent: the companion-computer software of a fixed-wing swarm UAV. It reads
+its own autopilot's telemetry over MAVLink 2, puts the autopilot in GUIDED and steers it
+with the scenario's mobility model (guided "fly to" targets and loiters), and talks to the
+other UAVs over an emulated radio (Zenoh, range-gated at the scenario's radio range R):
+Hellos, pheromone maps, routing packets. Data packets are not carried yet.
+
+Start the Zenoh router (the ground station hosts it) and the autopilot first: the agent
+connects to both and exits 1 if it cannot."""
+
+EPILOG = """\
+example, two planes of fw-sim flown by two agents on one machine (the scenario's map
+origin and its launch box, near the base station, in degrees):
+
+  fw-sim --count 2 --origin 40.77,-119.24,1190 --home 40.7727,-119.2044,1190 \\
+         --speedup 10 --airborne GUIDED
+  python -c "import time; from uav_agent.adapters.zenoh_mesh import open_router; \\
+             r = open_router('tcp/127.0.0.1:7447'); time.sleep(1e9)"
+  uav-agent --sysid 1 --mavlink udpout:127.0.0.1:14550 --zenoh tcp/127.0.0.1:7447 \\
+            --scenario scenarios/smoke.yaml --speedup 10
+  uav-agent --sysid 2 --mavlink udpout:127.0.0.1:14560 --zenoh tcp/127.0.0.1:7447 \\
+            --scenario scenarios/smoke.yaml --speedup 10
+
+--speedup must be fw-sim's: the agent's run clock starts when it starts, at that rate.
+logs: everything goes to stderr through Python logging (--log-level); the agent's records
+(waypoint decisions, routing events) are logged at INFO by the "uav_agent.records" logger,
+one line each: time, node, kind, JSON details.
+
+exit status: 0 done, 1 connection failed (no router, no autopilot, GUIDED refused),
+2 bad arguments or scenario, 130 interrupted (Ctrl-C: the Zenoh session and the MAVLink
+link are closed first).
+"""
+
+
+@dataclass(frozen=True, slots=True)
+class AgentConfig:
+    """Everything ``run_agent`` needs, parsed and validated."""
+
+    sysid: int
+    mavlink_url: str
+    zenoh_endpoint: str
+    scenario: Scenario
+    speedup: float = 1.0
+    duration_s: float | None = None
+    """Simulated seconds to run; None: the scenario's ``run.duration_s``."""
+    seed: int = 0
+    signing_key: bytes | None = None
+    connect_timeout_s: float = 30.0
+    """Wall seconds to find the autopilot and get it into GUIDED."""
+
+
+def _log_record(record: Record) -> None:
+    records_log.info(
+        "t=%.2f node=%d %s %s",
+        record.time_s,
+        record.node_id,
+        record.kind,
+        json.dumps(record.details, default=str),
+    )
+
+
+def run_agent(config: AgentConfig) -> int:
+    """Connect, run until the duration, close; an exit status. Closes on any exception."""
+    s = config.scenario
+    geo = GeoFrame(s.world.origin_lat_deg, s.world.origin_lon_deg, s.world.origin_alt_m)
+    clock = ScaledClock(config.speedup)
+    radius = s.world.radio_range_m
+    link = MavlinkLink(
+        config.mavlink_url,
+        geo,
+        sysid_target=config.sysid,
+        source_system=config.sysid,
+        signing_key=config.signing_key,
+        clock=clock.now,
+    )
+    try:
+        mesh = ZenohMesh(config.sysid, config.zenoh_endpoint, radius, cell_m=max(1000.0, radius))
+    except BaseException:
+        link.close()
+        raise
+    process = AgentProcess(
+        config.sysid,
+        s,
+        link,
+        mesh,
+        seed=config.seed,
+        clock=clock.now,
+        speedup=config.speedup,
+        on_record=_log_record,
+    )
+    try:
+        link.connect(config.connect_timeout_s * config.speedup)
+        until = s.run.duration_s if config.duration_s is None else config.duration_s
+        log.info("node %d: flying until t=%.0f s (speed-up %g)", config.sysid, until, clock.speedup)
+        process.run(until_s=until)
+        log.info("node %d: done: %s", config.sysid, dict(process.counters))
+        return EXIT_OK
+    finally:
+        process.close()
+
+
+def _signing_key(text: str) -> bytes:
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("expected 64 hexadecimal digits") from None
+    if len(key) != 32:
+        raise argparse.ArgumentTypeError(f"expected 32 bytes (64 hex digits), got {len(key)}")
+    return key
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _sysid(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 1 <= value <= 254:
+        raise argparse.ArgumentTypeError(f"expected 1..254, got {value}")
+    return value
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split())
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="uav-agent",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--sysid",
+        type=_sysid,
+        required=True,
+        metavar="N",
+        help="this UAV's MAVLink system id, also its node id on the mesh (1..254)",
+    )
+    p.add_argument(
+        "--mavlink",
+        required=True,
+        metavar="URL",
+        help="pymavlink connection to the autopilot: udpout:127.0.0.1:14550 (fw-sim, SITL), "
+        "udpin:127.0.0.1:14550, tcp:HOST:PORT or /dev/ttyAMA0,921600",
+    )
+    p.add_argument(
+        "--zenoh",
+        default=DEFAULT_ENDPOINT,
+        metavar="ENDPOINT",
+        help=f"the ground station's Zenoh router (default {DEFAULT_ENDPOINT})",
+    )
+    p.add_argument("--scenario", required=True, metavar="FILE", help="scenario YAML file")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario field, e.g. --set routing.scheme=aodv (repeatable)",
+    )
+    p.add_argument(
+        "--speedup",
+        type=_positive,
+        default=1.0,
+        metavar="X",
+        help="simulated seconds per wall second; use the simulator's (default 1)",
+    )
+    p.add_argument(
+        "--duration",
+        type=_positive,
+        default=None,
+        metavar="S",
+        help="simulated seconds to run (default: the scenario's run.duration_s)",
+    )
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="run seed (default 0)")
+    p.add_argument(
+        "--signing-key",
+        type=_signing_key,
+        default=None,
+        metavar="HEX",
+        help="MAVLink 2 signing key, 32 bytes as 64 hex digits (default: unsigned)",
+    )
+    p.add_argument(
+        "--connect-timeout",
+        type=_positive,
+        default=30.0,
+        metavar="S",
+        help="wall seconds to find the autopilot and switch it to GUIDED (default 30)",
+    )
+    p.add_argument(
+        "--log-level",
+        default="INFO",
+        choices=["DEBUG", "INFO", "WARNING", "ERROR"],
+        help="stderr logging level (default INFO)",
+    )
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=getattr(logging, args.log_level),
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    try:
+        scenario = load_scenario(args.scenario, args.set)
+    except ScenarioError as err:
+        print(f"uav-agent: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    config = AgentConfig(
+        sysid=args.sysid,
+        mavlink_url=args.mavlink,
+        zenoh_endpoint=args.zenoh,
+        scenario=scenario,
+        speedup=args.speedup,
+        duration_s=args.duration,
+        seed=args.seed,
+        signing_key=args.signing_key,
+        connect_timeout_s=args.connect_timeout,
+    )
+    try:
+        return run_agent(config)
+    except KeyboardInterrupt:
+        print("uav-agent: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except TimeoutError as err:
+        print(f"uav-agent: connection timed out: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    except zenoh.ZError as err:
+        print(f"uav-agent: zenoh {config.zenoh_endpoint}: {_one_line(err)}", file=sys.stderr)
+        return EXIT_FAILED
+    except (MavlinkLinkError, OSError) as err:
+        print(f"uav-agent: {_one_line(err)}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())
