@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import signal
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -60,7 +61,7 @@ logs: everything goes to stderr through Python logging (--log-level); the agent'
 one line each: time, node, kind, JSON details.
 
 exit status: 0 done, 1 connection failed (no router, no autopilot, GUIDED refused),
-2 bad arguments or scenario, 130 interrupted (Ctrl-C: the Zenoh session and the MAVLink
+2 bad arguments or scenario, 130 interrupted (Ctrl-C or SIGTERM: the Zenoh session and the MAVLink
 link are closed first).
 """
 
@@ -262,6 +263,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         signing_key=args.signing_key,
         connect_timeout_s=args.connect_timeout,
     )
+    # A launcher stops its children with SIGTERM: shut down as cleanly as on Ctrl-C (the
+    # finally blocks close the MAVLink link and the Zenoh session; a live subscriber would
+    # otherwise keep the interpreter from exiting).
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         return run_agent(config)
     except KeyboardInterrupt:
@@ -276,6 +281,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (MavlinkLinkError, OSError) as err:
         print(f"uav-agent: {_one_line(err)}", file=sys.stderr)
         return EXIT_FAILED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 if __name__ == "__main__":

@@ -205,7 +205,8 @@ def test_cli_without_an_autopilot_exits_1_with_one_line() -> None:
 
 
 @pytest.mark.timeout(60)
-def test_cli_ctrl_c_closes_and_exits_130(tmp_path: Path) -> None:
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_cli_ctrl_c_or_sigterm_closes_and_exits_130(tmp_path: Path, signum: int) -> None:
     scenario = load_scenario(SCENARIO)
     w = scenario.world
     geo = GeoFrame(w.origin_lat_deg, w.origin_lon_deg, w.origin_alt_m)
@@ -256,7 +257,7 @@ def test_cli_ctrl_c_closes_and_exits_130(tmp_path: Path) -> None:
                 assert proc.poll() is None, err_path.read_text()
                 assert time.monotonic() < end, "guard: the agent never chose a waypoint"
                 time.sleep(0.05)
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(signum)
             assert proc.wait(timeout=20) == 130
         finally:
             if proc.poll() is None:
