@@ -47,7 +47,7 @@ from uav_agent.core.params import AgentParams, agent_params_from_scenario
 from uav_agent.mesh.packet_types import HEADER_SIZE, PacketType
 from uav_agent.mobility.mask import MaskOrientation
 from uav_agent.mobility.records import OracleView
-from uav_agent.radio.ledger import PacketLedger
+from uav_agent.radio.ledger import IN_FLIGHT, PacketLedger
 
 log = logging.getLogger(__name__)
 
@@ -204,6 +204,8 @@ class SwarmEngine:
         mac_s = self.params.radio.mac_frame_s
         partial = False
         if fleet.steps == 0:
+            if self.options.script is not None:
+                self._apply_script(0.0)
             self._sense_and_tell(0.0)
             self.recorder.on_sample(0.0, self._uav_positions(), self.alive[1:].copy())
             self._mac_done = 0
@@ -253,12 +255,10 @@ class SwarmEngine:
             for key, value in node.radio.counters.items():
                 counters[key] = counters.get(key, 0) + value
             ledger.merge(node.radio.ledger)
-        in_flight = PacketLedger(self.window)
-        for node in self.nodes:
-            # What is still queued at the end is neither delivered nor lost yet.
+            # What is still queued is neither delivered nor lost yet; counted in the merged
+            # copy only, so that the run can resume.
             for burst in node.radio.queue.peek():
-                in_flight.settle("in_flight", burst, t)
-        ledger.merge(in_flight)
+                ledger.settle(IN_FLIGHT, burst, t)
         if self.snapshot is None:
             self._take_snapshot(t)
         routing = routing_metrics(
@@ -284,8 +284,9 @@ class SwarmEngine:
         )
 
     def _apply_script(self, t: float) -> None:
-        pos, vel = self.options.script(t) if self.options.script is not None else (None, None)
-        assert pos is not None and vel is not None
+        script = self.options.script
+        assert script is not None
+        pos, vel = script(t)
         self.fleet.east[:] = pos[:, 0]
         self.fleet.north[:] = pos[:, 1]
         self._script_velocity = np.asarray(vel, dtype=np.float64)
@@ -317,8 +318,6 @@ class SwarmEngine:
         east = fleet.east.tolist()
         north = fleet.north.tolist()
         if self.options.script is not None:
-            if fleet.steps == 0:
-                self._apply_script(0.0)
             ve = self._script_velocity[:, 0].tolist()
             vn = self._script_velocity[:, 1].tolist()
         else:

@@ -63,6 +63,28 @@ def udp_host(sim: Simulation, clock: ScaledClock) -> UdpHost:
     raise AssertionError("no two consecutive free UDP ports found")
 
 
+def serve_sim_and_router(
+    stack: ExitStack, sim: Simulation, clock: ScaledClock
+) -> tuple[UdpHost, threading.Thread, str]:
+    """fw_sim on its own thread and a Zenoh router, both stopped by ``stack`` (LIFO: the
+    router closes before the simulator stops); returns the host, its thread and the router
+    endpoint."""
+    host = udp_host(sim, clock)
+    stack.callback(host.close)
+    sim_thread = threading.Thread(target=host.run, daemon=True)
+    sim_thread.start()
+
+    def stop_sim() -> None:
+        host.stop()
+        sim_thread.join(timeout=10)
+
+    stack.callback(stop_sim)
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    router = open_router(endpoint)
+    stack.callback(close_session, router)
+    return host, sim_thread, endpoint
+
+
 @pytest.mark.timeout(60)
 def test_two_agents_fly_and_hear_each_other_over_zenoh() -> None:
     scenario = load_scenario(SCENARIO)
@@ -86,19 +108,7 @@ def test_two_agents_fly_and_hear_each_other_over_zenoh() -> None:
     meshes: list[ZenohMesh] = []
     links: list[MavlinkLink] = []
     with ExitStack() as stack:
-        host = udp_host(sim, clock)
-        stack.callback(host.close)
-        sim_thread = threading.Thread(target=host.run, daemon=True)
-        sim_thread.start()
-
-        def stop_sim() -> None:
-            host.stop()
-            sim_thread.join(timeout=10)
-
-        stack.callback(stop_sim)
-        endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-        router = open_router(endpoint)
-        stack.callback(close_session, router)
+        host, sim_thread, endpoint = serve_sim_and_router(stack, sim, clock)
         for k, port in enumerate(host.ports):
             sysid = k + 1
             link = MavlinkLink(
@@ -215,19 +225,7 @@ def test_cli_ctrl_c_or_sigterm_closes_and_exits_130(tmp_path: Path, signum: int)
     sim = Simulation(cfg, unix_time_at_start=time.time())
     err_path = tmp_path / "stderr.txt"
     with ExitStack() as stack:
-        host = udp_host(sim, clock)
-        stack.callback(host.close)
-        sim_thread = threading.Thread(target=host.run, daemon=True)
-        sim_thread.start()
-
-        def stop_sim() -> None:
-            host.stop()
-            sim_thread.join(timeout=10)
-
-        stack.callback(stop_sim)
-        endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-        router = open_router(endpoint)
-        stack.callback(close_session, router)
+        host, _, endpoint = serve_sim_and_router(stack, sim, clock)
         err = stack.enter_context(err_path.open("w"))
         proc = subprocess.Popen(
             [

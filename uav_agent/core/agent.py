@@ -98,7 +98,7 @@ class UavAgent(MeshNode):
         tel = self.telemetry
         if tel is None:
             return None
-        return RoutingOwnState(tel.position, tel.velocity, max(0.0, min(100.0, tel.battery_pct)))
+        return RoutingOwnState(tel.position, tel.velocity, _energy_pct(tel))
 
     # --- timers -----------------------------------------------------------------------------
 
@@ -209,7 +209,7 @@ class UavAgent(MeshNode):
             patch_centre_cell=centre,
             patch=patch_from_array(self.pheromone.extract_patch(centre)),
             hop_count=self.neighbours.hop_count(now),
-            energy_pct=max(0.0, min(100.0, tel.battery_pct)),
+            energy_pct=_energy_pct(tel),
             il=self.routing.interfering_links(now),
             next_waypoint_cell=wp_cell,
             mask=self.routing.mask(now),
@@ -223,3 +223,8 @@ class UavAgent(MeshNode):
     def commands(self) -> list[Command]:
         out, self._commands = self._commands, []
         return out
+
+
+def _energy_pct(tel: Telemetry) -> float:
+    """Residual energy En as the mesh announces it: the battery level, within 0..100 %."""
+    return max(0.0, min(100.0, tel.battery_pct))
