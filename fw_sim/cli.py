@@ -6,21 +6,28 @@ Argument parsing only; ``serve(config, ...)`` and ``fw_sim.demo.main`` do the wo
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
+import json
 import logging
+import os
 import signal
+import socket
 import sys
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from types import FrameType
 
 from fw_sim.autopilot.modes import PlaneMode, parse_mode
-from fw_sim.clock import ScaledClock
+from fw_sim.clock import ManualClock, ScaledClock
 from fw_sim.geo import GeoFrame
+from fw_sim.layout import LayoutError, load_layout
 from fw_sim.mavlink.codec import signing_key
 from fw_sim.mavlink.flavour import FLAVOURS, get_flavour
 from fw_sim.model.params import AirframeParams, BatteryParams
 from fw_sim.simulation import SimConfig, Simulation
-from fw_sim.udp import Address, PortInUseError, UdpHost
+from fw_sim.udp import Address, PortInUseError, UdpHost, bind_udp
 
 log = logging.getLogger("fw_sim")
 
@@ -31,12 +38,32 @@ examples:
   fw-sim --gcs udp:127.0.0.1:14550     also push telemetry to QGroundControl
   fw-sim --speedup 20 --airborne GUIDED
   fw-sim demo                          fly a short mission and print what happened
+  fw-sim --layout fleet.json --airborne GUIDED --base-port 0 --lockstep-port 0 --ready-file r.json
+                                       planes placed as fleet.json says, on free ports;
+                                       simulated time moves only when a launcher sends
+                                       "STEP t" to the control port; r.json tells the ports
+                                       (docs/fw_sim_lockstep.md)
 
 connect a ground station to vehicle i (system id i) with
   mavproxy.py --master udpout:127.0.0.1:PORT
   python -c "from pymavlink import mavutil; m = mavutil.mavlink_connection('udpout:127.0.0.1:PORT')"
 (the vehicle answers whoever sends it a packet, e.g. the GCS's own heartbeat).
 """
+
+
+def _origin(text: str) -> tuple[float, float, float | None]:
+    lat, lon, alt = _triple(text)
+    return lat, lon, alt if len(text.split(",")) == 3 else None
+
+
+def _port(text: str) -> int:
+    try:
+        number = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
+    if not 0 <= number <= 65535:
+        raise argparse.ArgumentTypeError(f"port out of range: {text!r}")
+    return number
 
 
 def _triple(text: str) -> tuple[float, float, float]:
@@ -121,7 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
         "mission against a built-in client and print the result",
     )
     g = p.add_argument_group("vehicles")
-    g.add_argument("--count", type=int, default=1, help="number of vehicles (default 1)")
+    g.add_argument(
+        "--count", type=int, default=None, help="number of vehicles (default 1; not with --layout)"
+    )
     g.add_argument(
         "--sysid",
         type=int,
@@ -138,10 +167,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument(
         "--origin",
-        type=_triple,
+        type=_origin,
         default=None,
-        metavar="LAT,LON",
-        help="south-west corner of the local map frame (default: the home point)",
+        metavar="LAT,LON[,ALT]",
+        help="south-west corner of the local map frame (default: the home point); ALT, "
+        "metres AMSL, is the ground level vehicles start from (default: --home's ALT)",
     )
     g.add_argument(
         "--spacing",
@@ -184,7 +214,18 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="SYSID:SECONDS",
-        help="vehicle SYSID dies at this simulated time (repeatable)",
+        help="vehicle SYSID dies at this simulated time (repeatable; with --layout use "
+        "fail_time_s instead)",
+    )
+    g.add_argument(
+        "--layout",
+        default=None,
+        metavar="FILE",
+        help="JSON file giving the airframe and battery parameters, the loiter radius and "
+        "each vehicle's system id, start position (east/north metres from --origin), "
+        "heading, charge and failure time; replaces --count, --sysid, --home's position, "
+        "--spacing, --heading, --speed and --battery (see docs/fw_sim_lockstep.md). "
+        "Vehicles still start as --airborne says",
     )
     g.add_argument("--seed", type=int, default=0, help="seed for the random initial state")
     n = p.add_argument_group("network")
@@ -235,34 +276,62 @@ def build_parser() -> argparse.ArgumentParser:
         help="stop after this many simulated seconds (default: run until Ctrl-C)",
     )
     t.add_argument("--dt", type=_positive, default=0.05, help="physics step, s (default 0.05)")
+    ls = p.add_argument_group(
+        "lockstep (for launchers)",
+        "With --lockstep-port, simulated time stands still until a launcher moves it with\n"
+        "ASCII datagrams to the control port (docs/fw_sim_lockstep.md):\n"
+        "  STEP 12.5  apply every MAVLink message already sent to the vehicles, run the\n"
+        "             simulation to t = 12.5 s, send the telemetry due, then answer DONE 12.5\n"
+        "  STOP       answer BYE and exit (status 0)\n"
+        "anything else is answered ERR <reason> and ignored. Ground stations are answered\n"
+        "between steps too, but no time passes. Step in multiples of --dt; --speedup is\n"
+        "ignored; --duration ends the run after the STEP that reaches it.",
+    )
+    ls.add_argument(
+        "--lockstep-port",
+        type=_port,
+        default=None,
+        metavar="PORT",
+        help="UDP control port on --bind (0 picks a free one; it is logged as 'lockstep "
+        "control on HOST:PORT' and written to --ready-file)",
+    )
+    ls.add_argument(
+        "--ready-file",
+        default=None,
+        metavar="PATH",
+        help='once every socket is bound, write {"lockstep_port": P, "ports": [vehicle '
+        "UDP ports]} to PATH (written to a temporary file and renamed, so a launcher "
+        "polling for PATH never reads half of it; lockstep_port is null without "
+        "--lockstep-port)",
+    )
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     return p
 
 
 def config_from_args(args: argparse.Namespace) -> SimConfig:
+    """The run the arguments describe; LayoutError for a bad --layout, ValueError otherwise."""
     lat, lon, alt = args.home
     if args.origin is not None:
-        frame = GeoFrame(args.origin[0], args.origin[1], alt)
+        o_lat, o_lon, o_alt = args.origin
+        frame = GeoFrame(o_lat, o_lon, alt if o_alt is None else o_alt)
     else:
         frame = GeoFrame(lat, lon, alt)
     home = frame.to_local(lat, lon)
     key = signing_key(args.signing_key, file=args.signing_key_file)
-    return SimConfig(
-        count=args.count,
-        first_sysid=args.sysid,
+    airframe = AirframeParams(
+        cruise_speed=args.speed,
+        max_bank_deg=args.max_bank,
+        max_speed=max(50.0, args.speed),
+        min_speed=min(10.0, args.speed),
+    )
+    common = SimConfig(
         frame=frame,
         home=home,
         spacing=args.spacing,
         heading_deg=args.heading,
-        airframe=AirframeParams(
-            cruise_speed=args.speed,
-            max_bank_deg=args.max_bank,
-            max_speed=max(50.0, args.speed),
-            min_speed=min(10.0, args.speed),
-        ),
+        airframe=airframe,
         battery=BatteryParams(),
         initial_battery=args.battery,
-        fail_times=dict(args.fail),
         flavour=get_flavour(args.autopilot),
         signing_key=key,
         airborne=args.airborne,
@@ -270,6 +339,42 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
         seed=args.seed,
         speedup=args.speedup,
     )
+    if args.layout is None:
+        return dataclasses.replace(
+            common,
+            count=1 if args.count is None else args.count,
+            first_sysid=args.sysid,
+            fail_times=dict(args.fail),
+        )
+    layout = load_layout(
+        args.layout,
+        airframe=common.airframe,
+        battery=common.battery,
+        loiter_radius=common.loiter_radius,
+    )
+    return dataclasses.replace(
+        common,
+        count=len(layout.vehicles),
+        first_sysid=layout.first_sysid,
+        airframe=layout.airframe,
+        battery=layout.battery,
+        loiter_radius=layout.loiter_radius,
+        vehicles=layout.vehicles,
+    )
+
+
+def write_ready_file(path: str | Path, lockstep_port: int | None, ports: Sequence[int]) -> None:
+    """Write the ports atomically: a temporary file beside ``path``, then a rename."""
+    target = Path(path)
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    body = json.dumps({"lockstep_port": lockstep_port, "ports": list(ports)})
+    try:
+        tmp.write_text(body + "\n", encoding="utf-8")
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
 
 
 def serve(
@@ -280,34 +385,71 @@ def serve(
     bind: str,
     gcs: Sequence[Address],
     duration: float | None,
+    lockstep_port: int | None = None,
+    ready_file: str | Path | None = None,
 ) -> int:
-    clock = ScaledClock(config.speedup)
+    """Run the vehicles until Ctrl-C, SIGTERM, ``duration`` or (lockstep) a STOP."""
     sim = Simulation(config, unix_time_at_start=time.time())
-    for v in sim.vehicles:
-        # SIM_SPEEDUP set on any vehicle changes the whole process's clock.
-        v.params.on_change = _chain(v.params.on_change, clock)
+    clock: ManualClock | ScaledClock
+    if lockstep_port is not None:
+        clock = ManualClock()
+    else:
+        clock = ScaledClock(config.speedup)
+        for v in sim.vehicles:
+            # SIM_SPEEDUP set on any vehicle changes the whole process's clock.
+            v.params.on_change = _chain(v.params.on_change, clock)
     host = UdpHost(sim, clock, bind_host=bind, base_port=base_port, port_step=port_step, gcs=gcs)
-
-    def _stop(signum: int, frame: FrameType | None) -> None:
-        host.stop()
-
-    signal.signal(signal.SIGINT, _stop)
-    signal.signal(signal.SIGTERM, _stop)
-    ports = host.ports
-    log.info(
-        "%d vehicle(s), system ids %d..%d, UDP %s:%s, speed-up %gx",
-        config.count,
-        config.first_sysid,
-        config.first_sysid + config.count - 1,
-        bind,
-        ports[0] if len(ports) == 1 else f"{ports[0]}..{ports[-1]}",
-        config.speedup,
-    )
+    control: socket.socket | None = None
     try:
-        host.run(until=duration)
+        if lockstep_port is not None:
+            control = bind_udp(bind, lockstep_port, what="lockstep control", flag="--lockstep-port")
+
+        def _stop(signum: int, frame: FrameType | None) -> None:
+            host.stop()
+
+        signal.signal(signal.SIGINT, _stop)
+        signal.signal(signal.SIGTERM, _stop)
+        ports = host.ports
+        log.info(
+            "%d vehicle(s), system ids %d..%d, UDP %s:%s, %s",
+            config.count,
+            config.first_sysid,
+            config.first_sysid + config.count - 1,
+            bind,
+            _port_span(ports),
+            "lockstep" if control is not None else f"speed-up {config.speedup:g}x",
+        )
+        control_port: int | None = None
+        if control is not None:
+            control_port = int(control.getsockname()[1])
+            log.info("lockstep control on %s:%d", bind, control_port)
+        if ready_file is not None:
+            try:
+                write_ready_file(ready_file, control_port, ports)
+            except OSError as exc:
+                print(
+                    f"fw-sim: error: cannot write --ready-file {ready_file}: {exc.strerror or exc}",
+                    file=sys.stderr,
+                )
+                return 2
+        if control is not None:
+            host.run_lockstep(control, until=duration)
+        else:
+            host.run(until=duration)
     finally:
+        if control is not None:
+            control.close()
         host.close()
     return 0
+
+
+def _port_span(ports: Sequence[int]) -> str:
+    if len(ports) == 1:
+        return str(ports[0])
+    step = ports[1] - ports[0]
+    if step > 0 and list(ports) == list(range(ports[0], ports[-1] + 1, step)):
+        return f"{ports[0]}..{ports[-1]}"
+    return ",".join(map(str, ports))  # free ports (--base-port 0) follow no pattern
 
 
 def _chain(
@@ -326,8 +468,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(name)s: %(message)s")
+    if args.layout is not None:
+        given = [flag for flag, value in (("--count", args.count), ("--fail", args.fail)) if value]
+        if given:
+            parser.error(
+                f"--layout lists the vehicles, so {' and '.join(given)} cannot be used with it"
+                " (put fail_time_s in the layout instead of --fail)"
+            )
     try:
         config = config_from_args(args)
+    except LayoutError as exc:
+        # One line naming the file and the field, before anything starts.
+        print(f"fw-sim: {exc}", file=sys.stderr)
+        return 2
     except ValueError as exc:
         parser.error(str(exc))
     if args.command == "demo":
@@ -342,6 +495,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             bind=args.bind,
             gcs=args.gcs,
             duration=args.duration,
+            lockstep_port=args.lockstep_port,
+            ready_file=args.ready_file,
         )
     except PortInUseError as exc:
         print(f"fw-sim: error: {exc.strerror}", file=sys.stderr)

@@ -28,7 +28,7 @@ SQUARE = [
 def run_demo(config: SimConfig, *, speedup: float = 20.0, timeout: float = 60.0) -> int:
     if config.speedup == 1.0:
         config = dataclasses.replace(config, speedup=speedup)
-    config = dataclasses.replace(config, count=1)
+    config = dataclasses.replace(config, count=1, vehicles=config.vehicles[:1])
     # The demo prints its own story; the protocol's INFO lines would only interleave with it.
     logging.getLogger("fw_sim").setLevel(max(logging.WARNING, logging.getLogger().level))
     clock = ScaledClock(config.speedup)

@@ -3,6 +3,9 @@
 ``advance_to(t)`` steps the shared fleet to ``t`` one fixed step at a time, letting every
 autopilot act after each step (so a waypoint passed between two telemetry messages is still
 seen), then runs each endpoint's due timers. Adapters feed datagrams in and take them out.
+
+Vehicles start in a row (``home``, ``spacing``, one ``heading_deg``, a seeded battery draw),
+or each where ``SimConfig.vehicles`` puts it (``fw-sim --layout``, see ``fw_sim.layout``).
 """
 
 from __future__ import annotations
@@ -17,8 +20,35 @@ from fw_sim.autopilot.vehicle import SimVehicle
 from fw_sim.geo import GeoFrame
 from fw_sim.mavlink.endpoint import VehicleEndpoint
 from fw_sim.mavlink.flavour import ARDUPILOT, Flavour
+from fw_sim.mavlink.telemetry import DUE_EPSILON
 from fw_sim.model.fleet import Fleet
 from fw_sim.model.params import AirframeParams, BatteryParams
+
+
+def whole_steps(t: float, dt: float) -> int:
+    """How many physics steps of ``dt`` fit in ``t`` seconds.
+
+    A ``t`` less than DUE_EPSILON short of a step boundary reaches it: a launcher that adds up
+    its 0.2 s steps is some 1e-9 s below k * 0.2 after ten thousand of them.
+    """
+    return math.floor((t + DUE_EPSILON) / dt)
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleInit:
+    """The initial state of one vehicle, as a layout file gives it."""
+
+    sysid: int
+    east: float
+    """Local position, metres east of the map origin."""
+    north: float
+    """Local position, metres north of the map origin."""
+    heading_deg: float = 0.0
+    """Clockwise from north, degrees."""
+    battery_pct: float = 100.0
+    """Initial charge, percent, in (0, 100]."""
+    fail_time_s: float | None = None
+    """Simulated time at which the vehicle dies (None: never), as ``--fail SYSID:T``."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,6 +78,9 @@ class SimConfig:
     speedup: float = 1.0
     loiter_radius: float = 100.0
     wp_radius: float = 50.0
+    vehicles: tuple[VehicleInit, ...] = ()
+    """Per-vehicle initial state; when given it replaces the row (``home``, ``spacing``,
+    ``heading_deg``, ``initial_battery``), and ``count`` and ``first_sysid`` must match it."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.count <= 254:
@@ -60,6 +93,21 @@ class SimConfig:
         low, high = self.initial_battery
         if not 0 < low <= high <= 100:
             raise ValueError(f"initial battery range must be within (0, 100], got {low}-{high}")
+        if self.vehicles:
+            if len(self.vehicles) != self.count:
+                raise ValueError(
+                    f"count is {self.count} but {len(self.vehicles)} vehicles are laid out"
+                )
+            for k, v in enumerate(self.vehicles):
+                if v.sysid != self.first_sysid + k:
+                    raise ValueError(
+                        f"vehicle {k} has system id {v.sysid}, expected {self.first_sysid + k}"
+                        " (consecutive from the first)"
+                    )
+                if not 0 < v.battery_pct <= 100:
+                    raise ValueError(
+                        f"vehicle {v.sysid}: battery must be within (0, 100], got {v.battery_pct}"
+                    )
 
 
 class Simulation:
@@ -68,29 +116,44 @@ class Simulation:
     def __init__(self, config: SimConfig, *, unix_time_at_start: float = 0.0) -> None:
         self.config = config
         self.fleet = Fleet(config.count, config.airframe, config.battery, dt=config.dt)
-        rng = np.random.default_rng(config.seed)
-        low, high = config.initial_battery
-        self.fleet.battery[:] = rng.uniform(low, high, config.count) if high > low else high
+        fail_times = dict(config.fail_times)
+        homes: list[tuple[float, float]]
+        headings: list[float]
+        if config.vehicles:
+            # Laid out one by one (fw-sim --layout), as the in-process swarm engine draws them.
+            homes = [(vi.east, vi.north) for vi in config.vehicles]
+            headings = [vi.heading_deg for vi in config.vehicles]
+            self.fleet.battery[:] = [vi.battery_pct for vi in config.vehicles]
+            for vi in config.vehicles:
+                if vi.fail_time_s is not None:
+                    fail_times[vi.sysid] = vi.fail_time_s
+        else:
+            rng = np.random.default_rng(config.seed)
+            low, high = config.initial_battery
+            self.fleet.battery[:] = rng.uniform(low, high, config.count) if high > low else high
+            homes = [
+                (config.home[0] + i * config.spacing, config.home[1]) for i in range(config.count)
+            ]
+            headings = [config.heading_deg] * config.count
         self.vehicles: list[SimVehicle] = []
         self.endpoints: list[VehicleEndpoint] = []
         for i in range(config.count):
             sysid = config.first_sysid + i
-            home = (config.home[0] + i * config.spacing, config.home[1])
             v = SimVehicle(
                 self.fleet,
                 i,
                 config.frame,
                 sysid=sysid,
-                home=home,
+                home=homes[i],
                 home_alt_amsl=config.frame.origin_alt,
-                heading_deg=config.heading_deg,
+                heading_deg=headings[i],
                 item0_is_home=config.flavour.item0_is_home,
                 speedup=config.speedup,
                 loiter_radius=config.loiter_radius,
                 wp_radius=config.wp_radius,
             )
-            if sysid in config.fail_times:
-                v.params.set("SIM_FAIL_TIME", config.fail_times[sysid])
+            if sysid in fail_times:
+                v.params.set("SIM_FAIL_TIME", fail_times[sysid])
             if config.airborne is not None:
                 v.start_airborne(config.airborne, 0.0)
             self.vehicles.append(v)
@@ -109,7 +172,7 @@ class Simulation:
 
     def advance_to(self, t: float) -> None:
         fleet = self.fleet
-        target = math.floor(t / fleet.dt + 1e-9)
+        target = whole_steps(t, fleet.dt)
         vehicles = self.vehicles
         while fleet.steps < target:
             fleet.step()
@@ -119,7 +182,7 @@ class Simulation:
         now = fleet.time
         for ep in self.endpoints:
             deadline = ep.get_timer()
-            if ep.vehicle.events or (deadline is not None and deadline <= now + 1e-9):
+            if ep.vehicle.events or (deadline is not None and deadline <= now + DUE_EPSILON):
                 ep.handle_timer(now)
 
     def next_deadline(self) -> float:

@@ -2,7 +2,9 @@
 
 Vehicle i listens on ``base_port + 10 * i`` (ArduPilot's SITL layout) and answers whoever
 talks to it, as an ArduPilot UDP server port does; ``--gcs`` addresses get the stream pushed
-without asking (QGroundControl listens on 14550). Simulated time comes from a ``Clock``.
+without asking (QGroundControl listens on 14550). Simulated time comes from a ``Clock``:
+``run`` follows a real-time ``ScaledClock``; ``run_lockstep`` holds a ``ManualClock`` still
+until a launcher's ``STEP`` datagram moves it (``fw_sim.lockstep``, docs/fw_sim_lockstep.md).
 """
 
 from __future__ import annotations
@@ -12,19 +14,49 @@ import errno
 import logging
 import selectors
 import socket
+from collections import Counter
 from collections.abc import Callable, Sequence
 from typing import cast
 
-from fw_sim.clock import Clock
+from fw_sim.clock import Clock, ManualClock
+from fw_sim.lockstep import (
+    BYE,
+    ControlError,
+    Stop,
+    done_reply,
+    error_reply,
+    parse_control,
+)
+from fw_sim.mavlink.telemetry import DUE_EPSILON
 from fw_sim.simulation import Simulation
 
 log = logging.getLogger(__name__)
 
 Address = tuple[str, int]
 
+_CONTROL = -1  # selector key data of the lockstep control socket
+_DRAIN_LIMIT = 10_000  # datagrams per vehicle socket per STEP: a flood cannot hang a step
+
 
 class PortInUseError(OSError):
     pass
+
+
+def bind_udp(host: str, port: int, *, what: str, flag: str) -> socket.socket:
+    """A non-blocking UDP socket bound to (host, port); PortInUseError names ``what``."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        if exc.errno == errno.EADDRINUSE:
+            raise PortInUseError(
+                exc.errno,
+                f"UDP port {host}:{port} ({what}) is already in use; choose another {flag}",
+            ) from None
+        raise
+    sock.setblocking(False)
+    return sock
 
 
 class UdpHost:
@@ -44,23 +76,14 @@ class UdpHost:
         self.clock = clock
         self.selector = selectors.DefaultSelector()
         self.sockets: list[socket.socket] = []
+        self.counters: Counter[str] = Counter()
         self._running = False
+        self._warned_dt = False
         try:
             for k, ep in enumerate(sim.endpoints):
-                port = base_port + port_step * k
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                try:
-                    sock.bind((bind_host, port))
-                except OSError as exc:
-                    sock.close()
-                    if exc.errno == errno.EADDRINUSE:
-                        raise PortInUseError(
-                            exc.errno,
-                            f"UDP port {bind_host}:{port} (vehicle {ep.sysid}) is "
-                            "already in use; choose another --base-port",
-                        ) from None
-                    raise
-                sock.setblocking(False)
+                # base_port 0: every vehicle gets a free port of its own.
+                port = base_port + port_step * k if base_port else 0
+                sock = bind_udp(bind_host, port, what=f"vehicle {ep.sysid}", flag="--base-port")
                 self.sockets.append(sock)
                 self.selector.register(sock, selectors.EVENT_READ, k)
                 for addr in gcs:
@@ -127,3 +150,120 @@ class UdpHost:
                         break
                     ep.receive_datagram(data, peer, sim.time)
                 self._flush(k, sim.time)
+
+    # --- lockstep --------------------------------------------------------------------------
+
+    def run_lockstep(self, control: socket.socket, until: float | None = None) -> None:
+        """Serve with simulated time moved only by ``STEP`` datagrams on ``control``.
+
+        The clock must be a ``ManualClock``. Between control datagrams, ground stations are
+        answered at the current simulated time and nothing else happens: no physics, no
+        timers, no telemetry. ``STEP t`` applies every datagram waiting on the vehicle
+        sockets, runs the simulation to ``t``, sends what is due and then answers
+        ``DONE t`` to its sender; loopback UDP keeps order, so whoever gets telemetry from
+        a vehicle has it queued before the launcher reads DONE. Returns on ``STOP``, on
+        ``stop()``, or after the STEP that reaches ``until``.
+        """
+        if not isinstance(self.clock, ManualClock):
+            raise TypeError("run_lockstep needs a ManualClock")
+        control.setblocking(False)
+        self.selector.register(control, selectors.EVENT_READ, _CONTROL)
+        self._running = True
+        sim = self.sim
+        try:
+            while self._running:
+                # The timeout only bounds how long stop() (a signal) takes to be noticed.
+                events = self.selector.select(timeout=0.1)
+                control_ready = False
+                for key, _ in events:
+                    k = key.data
+                    if k == _CONTROL:
+                        control_ready = True
+                        continue
+                    self._receive(k, 64)
+                    self._flush(k, sim.time)
+                if control_ready:
+                    self._serve_control(control, self.clock, until)
+        finally:
+            with contextlib.suppress(KeyError, ValueError):
+                self.selector.unregister(control)
+
+    def step_to(self, t: float) -> None:
+        """One lockstep STEP: take in what is waiting, run to ``t``, send what is due."""
+        clock = self.clock
+        if not isinstance(clock, ManualClock):
+            raise TypeError("step_to needs a ManualClock")
+        for k in range(len(self.sockets)):
+            self._receive(k, _DRAIN_LIMIT)
+        clock.advance_to(t)
+        sim = self.sim
+        sim.advance_to(t)
+        now = sim.time
+        for k in range(len(self.sockets)):
+            self._flush(k, now)
+        self.counters["steps"] += 1
+
+    def _receive(self, k: int, limit: int) -> int:
+        sock = self.sockets[k]
+        ep = self.sim.endpoints[k]
+        n = 0
+        while n < limit:
+            try:
+                data, peer = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return n
+            except OSError as exc:
+                log.debug("recv failed: %s", exc)
+                return n
+            ep.receive_datagram(data, peer, self.sim.time)
+            n += 1
+        if limit >= _DRAIN_LIMIT:
+            log.warning("vehicle %d: more than %d datagrams in one step", ep.sysid, limit)
+        return n
+
+    def _serve_control(
+        self, control: socket.socket, clock: ManualClock, until: float | None
+    ) -> None:
+        for _ in range(64):
+            try:
+                data, peer = control.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                log.debug("control recv failed: %s", exc)
+                return
+            reply = self._control(data, peer, clock, until)
+            try:
+                control.sendto(reply, peer)
+            except OSError as exc:
+                log.debug("control reply to %s failed: %s", peer, exc)
+            if not self._running:
+                return
+
+    def _control(
+        self, data: bytes, peer: Address, clock: ManualClock, until: float | None
+    ) -> bytes:
+        try:
+            command = parse_control(data, clock.now())
+        except ControlError as exc:
+            self.counters["control_errors"] += 1
+            log.warning("lockstep: refused a datagram from %s:%d: %s", peer[0], peer[1], exc)
+            return error_reply(exc)
+        if isinstance(command, Stop):
+            log.info("lockstep: STOP at t=%g", clock.now())
+            self._running = False
+            return BYE
+        dt = self.sim.fleet.dt
+        if not self._warned_dt and abs(command.t / dt - round(command.t / dt)) > 1e-6:
+            self._warned_dt = True
+            log.warning(
+                "lockstep: STEP %s is not a multiple of --dt %g; the physics runs whole steps"
+                " and stops at the last one before it (warned once)",
+                command.text,
+                dt,
+            )
+        self.step_to(command.t)
+        if until is not None and command.t + DUE_EPSILON >= until:
+            log.info("lockstep: --duration %g reached", until)
+            self._running = False
+        return done_reply(command)

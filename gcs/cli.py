@@ -2,6 +2,7 @@
 
 gcs simulate SCENARIO.yaml --seeds 5 --out DIR [--set KEY=VALUE ...]
 gcs grid SCENARIO.yaml --schemes tc-pipe,pipe,aodv --rates 1,2,3.5 --seeds 5 --out DIR
+gcs run SCENARIO.yaml --out DIR [--seed N] (a multiprocess SITL run)
 """
 
 from __future__ import annotations
@@ -104,6 +105,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_grid_parser(sub)
+    from gcs.sitl.command import add_run_parser
+
+    add_run_parser(sub)
     return p
 
 
@@ -186,6 +190,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130 if outcome.partial else 0
     if args.command == "grid":
         return _grid(parser, args)
+    if args.command == "run":
+        from gcs.sitl.command import run_command
+
+        return run_command(args, _overrides(args))
     parser.error(f"unknown command {args.command}")
     return 2
 

@@ -106,7 +106,7 @@ def simulate(
         bar.close()
     ordered = [results[s] for s in seeds if s in results]
     partial = interrupted or len(ordered) < len(seeds) or any(r.partial for r in ordered)
-    _write(out_dir, scenario, ordered, partial)
+    write_run(out_dir, scenario, ordered, partial)
     return SimulateOutcome(out_dir, ordered, partial)
 
 
@@ -153,12 +153,21 @@ def _drain_progress(q: Any, bar: Any) -> None:
         bar.update(dt)
 
 
-def _write(out_dir: Path, scenario: Scenario, results: list[EngineResult], partial: bool) -> None:
-    extra = {
+def write_run(
+    out_dir: Path,
+    scenario: Scenario,
+    results: list[EngineResult],
+    partial: bool,
+    more: dict[str, Any] | None = None,
+) -> None:
+    """The results folder of a run (``gcs simulate`` or ``gcs run``); ``more`` joins
+    metrics.json's ``extra``."""
+    extra: dict[str, Any] = {
         "seeds_run": [r.seed for r in results],
         "sim_time_s": {str(r.seed): r.sim_time_s for r in results},
         "failures": {str(r.seed): {str(k): v for k, v in r.failures.items()} for r in results},
         "counters": {str(r.seed): r.counters for r in results},
+        **(more or {}),
     }
     write_results(
         out_dir,

@@ -20,9 +20,11 @@ from fw_sim.clock import ScaledClock
 from fw_sim.geo import GeoFrame
 from uav_agent.adapters.mavlink_link import MavlinkLink, MavlinkLinkError
 from uav_agent.adapters.zenoh_mesh import DEFAULT_ENDPOINT, ZenohMesh
+from uav_agent.adapters.zenoh_sync import SyncClient
 from uav_agent.config import Scenario, ScenarioError, load_scenario
 from uav_agent.core.io import Record
 from uav_agent.process import AgentProcess
+from uav_agent.sitl.clock import LockstepClock
 
 log = logging.getLogger("uav_agent")
 records_log = logging.getLogger("uav_agent.records")
@@ -37,7 +39,7 @@ Run one UAV's agent: the companion-computer software of a fixed-wing swarm UAV. 
 its own autopilot's telemetry over MAVLink 2, puts the autopilot in GUIDED and steers it
 with the scenario's mobility model (guided "fly to" targets and loiters), and talks to the
 other UAVs over an emulated radio (Zenoh, range-gated at the scenario's radio range R):
-Hellos, pheromone maps, routing packets. Data packets are not carried yet.
+Hellos, pheromone maps, routing packets, and (with --lockstep) the data bursts of its flow.
 
 Start the Zenoh router (the ground station hosts it) and the autopilot first: the agent
 connects to both and exits 1 if it cannot."""
@@ -81,6 +83,10 @@ class AgentConfig:
     signing_key: bytes | None = None
     connect_timeout_s: float = 30.0
     """Wall seconds to find the autopilot and get it into GUIDED."""
+    lockstep: bool = False
+    """Follow the ground station's phases (``gcs run``) instead of a scaled wall clock."""
+    phase_timeout_s: float = 60.0
+    """Lockstep: wall seconds without a phase after which the ground station counts as gone."""
 
 
 def _log_record(record: Record) -> None:
@@ -94,10 +100,13 @@ def _log_record(record: Record) -> None:
 
 
 def run_agent(config: AgentConfig) -> int:
-    """Connect, run until the duration, close; an exit status. Closes on any exception."""
+    """Connect, run until the duration (or the ground station's END), close; an exit status.
+    Closes on any exception."""
     s = config.scenario
     geo = GeoFrame(s.world.origin_lat_deg, s.world.origin_lon_deg, s.world.origin_alt_m)
-    clock = ScaledClock(config.speedup)
+    lockstep_clock = LockstepClock(config.connect_timeout_s) if config.lockstep else None
+    scaled = ScaledClock(config.speedup)
+    now = lockstep_clock.now if lockstep_clock is not None else scaled.now
     radius = s.world.radio_range_m
     link = MavlinkLink(
         config.mavlink_url,
@@ -105,7 +114,9 @@ def run_agent(config: AgentConfig) -> int:
         sysid_target=config.sysid,
         source_system=config.sysid,
         signing_key=config.signing_key,
-        clock=clock.now,
+        clock=now,
+        # In lockstep the core hears its autopilot every physics step, as in the engine.
+        position_hz=1.0 / s.run.physics_dt_s if config.lockstep else None,
     )
     try:
         mesh = ZenohMesh(config.sysid, config.zenoh_endpoint, radius, cell_m=max(1000.0, radius))
@@ -118,18 +129,32 @@ def run_agent(config: AgentConfig) -> int:
         link,
         mesh,
         seed=config.seed,
-        clock=clock.now,
+        clock=now,
         speedup=config.speedup,
         on_record=_log_record,
     )
+    sync: SyncClient | None = None
     try:
+        if lockstep_clock is not None:
+            link.connect(config.connect_timeout_s)
+            sync = SyncClient(mesh.session, config.sysid)
+            log.info("node %d: connected; following the ground station's phases", config.sysid)
+            ok = process.run_lockstep(
+                sync, lockstep_clock.set, phase_timeout_s=config.phase_timeout_s
+            )
+            log.info("node %d: done: %s", config.sysid, dict(process.counters))
+            return EXIT_OK if ok else EXIT_FAILED
         link.connect(config.connect_timeout_s * config.speedup)
         until = s.run.duration_s if config.duration_s is None else config.duration_s
-        log.info("node %d: flying until t=%.0f s (speed-up %g)", config.sysid, until, clock.speedup)
+        log.info(
+            "node %d: flying until t=%.0f s (speed-up %g)", config.sysid, until, scaled.speedup
+        )
         process.run(until_s=until)
         log.info("node %d: done: %s", config.sysid, dict(process.counters))
         return EXIT_OK
     finally:
+        if sync is not None:
+            sync.close()
         process.close()
 
 
@@ -232,6 +257,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="wall seconds to find the autopilot and switch it to GUIDED (default 30)",
     )
     p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="follow the ground station's run clock phase by phase (how `gcs run` starts "
+        "agents; the autopilot must be fw-sim in lockstep too); the data plane runs only "
+        "in this mode",
+    )
+    p.add_argument(
+        "--phase-timeout",
+        type=_positive,
+        default=60.0,
+        metavar="S",
+        help="lockstep: wall seconds without a phase before the agent gives up (default 60)",
+    )
+    p.add_argument(
         "--log-level",
         default="INFO",
         choices=["DEBUG", "INFO", "WARNING", "ERROR"],
@@ -262,6 +301,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         seed=args.seed,
         signing_key=args.signing_key,
         connect_timeout_s=args.connect_timeout,
+        lockstep=args.lockstep,
+        phase_timeout_s=args.phase_timeout,
     )
     # A launcher stops its children with SIGTERM: shut down as cleanly as on Ctrl-C (the
     # finally blocks close the MAVLink link and the Zenoh session; a live subscriber would

@@ -6,22 +6,23 @@ own autopilot (telemetry in, GoTo / Loiter out) and a
 :class:`~uav_agent.adapters.zenoh_mesh.ZenohMesh`, the emulated radio (control frames in and
 out: Hellos, pheromone shares, routing packets). ``step()`` is one pass; ``run()`` loops it.
 
-Time: ``clock()`` is the run's simulated time in seconds (``time.monotonic()`` scaled by the
-run's speed-up from a start instant, :class:`fw_sim.clock.ScaledClock`). The link must be
-built with the same clock (``MavlinkLink(..., clock=clock)``): its deadlines are on it. The
-clock is a parameter so that a lockstep driver can replace it later.
+Two ways to run:
 
-Not carried yet (later work):
+- **Lockstep** (:meth:`AgentProcess.run_lockstep`, how ``gcs run`` starts agents): the
+  ground station's phases drive everything (:mod:`uav_agent.sitl.protocol`); each phase is
+  handed to the :class:`~uav_agent.sitl.node_driver.NodeDriver`, which carries the data plane
+  too (bursts to next hops, link acknowledgements, link failures), with the TDMA share the
+  ground station's channel emulator grants. Same scenario and seed, same run.
+- **Free-running** (:meth:`AgentProcess.run`): ``clock()`` is the run's simulated time
+  (``time.monotonic()`` scaled by the run's speed-up, :class:`fw_sim.clock.ScaledClock`), for
+  an agent beside an autopilot that cannot be stepped (a real aircraft). Only the control
+  plane runs then: no channel emulator grants slots, so no data is carried.
 
-- **The data plane.** The radio emulation over the mesh (TDMA slots, bursts, next-hop
-  acknowledgements) comes later. This loop never calls ``data_tick`` / ``data_serve``: a
-  source's CBR packets are generated and expire in the radio layer's ledger only once a
-  channel drives them, so today a UAV's data is not carried at all, and ``has_data_work``
-  is harmless (nothing reads it).
-- **Unicast failures.** Zenoh gives no link-layer acknowledgement, so
-  ``on_unicast_failed`` is never called; routing learns of breaks from its own timers.
-- **The target sensor.** ``on_target_seen`` needs the ground truth of the targets; nothing
-  calls it here, so an agent only covers the map.
+The link must be built with the same clock as the process (``MavlinkLink(..., clock=...)``):
+its deadlines are on it. In both modes the target sensor (:mod:`uav_agent.core.sensor`) looks
+at each position the autopilot reports. Control unicasts get no link-layer acknowledgement
+over Zenoh, so ``on_unicast_failed`` is never called; routing learns of those breaks from its
+own timers (data bursts are acknowledged, and their losses are link breaks).
 
 Ownership: the caller builds, connects and closes the adapters; ``run()`` closes nothing.
 :meth:`AgentProcess.close` closes both, for the command-line path (``uav_agent.cli``).
@@ -41,10 +42,14 @@ import numpy as np
 from uav_agent.adapters.mavlink_link import MavlinkLink
 from uav_agent.adapters.mesh_envelope import EnvelopeError
 from uav_agent.adapters.zenoh_mesh import ZenohMesh
+from uav_agent.adapters.zenoh_sync import SyncClient
 from uav_agent.config import Scenario
 from uav_agent.core.agent import UavAgent
-from uav_agent.core.io import Record
+from uav_agent.core.io import Frame, Record, Telemetry
 from uav_agent.core.params import agent_params_from_scenario
+from uav_agent.core.sensor import TargetSensor
+from uav_agent.sitl.node_driver import NodeDriver
+from uav_agent.sitl.protocol import Ack, Phase, PhaseKind, Report
 
 log = logging.getLogger(__name__)
 
@@ -99,6 +104,11 @@ class AgentProcess:
         self.records: list[Record] = []
         self._on_record = on_record if on_record is not None else self.records.append
         self.counters: Counter[str] = Counter()
+        grid = self.params.grid
+        cells = [grid.cell_of(float(e), float(n)) for e, n in scenario.target_positions]
+        self.driver = NodeDriver(self.agent, sensor=TargetSensor(grid.cell_m, cells))
+        self._last_seq = 0
+        self._fresh: Telemetry | None = None
 
     # --- the loop ---------------------------------------------------------------------------
 
@@ -109,7 +119,7 @@ class AgentProcess:
         telemetry = self.link.poll(now)
         if telemetry is not None:
             self.counters["telemetry"] += 1
-            agent.on_telemetry(now, telemetry)
+            self.driver.on_telemetry(now, telemetry)  # the core, then the target sensor
         position = agent.telemetry.position if agent.telemetry is not None else None
         if position is not None:
             # Before the first position the mesh has no cell to listen on: nothing to hear.
@@ -159,6 +169,120 @@ class AgentProcess:
                 self.link.wait(wall)  # returns early when MAVLink bytes arrive
             else:
                 time.sleep(0)  # let the adapters' threads run
+
+    # --- the lockstep loop -------------------------------------------------------------------
+
+    def run_lockstep(
+        self, sync: SyncClient, set_time: Callable[[float], None], *, phase_timeout_s: float
+    ) -> bool:
+        """Follow the ground station's phases until END; False if none came for
+        ``phase_timeout_s`` wall seconds (the ground station is gone).
+
+        ``set_time`` moves the clock the link reads to each phase's time.
+        """
+        sync.ack(Ack(self.node_id, 0))  # ready: connected and listening
+        try:
+            return self._follow(sync, set_time, phase_timeout_s)
+        except KeyboardInterrupt:
+            # Stopped (a failure injected by the ground station, or Ctrl-C): the radio dies
+            # with the UAV, and the report still goes out, so that nothing is lost.
+            now = self.clock()
+            self.driver.stop(now)
+            self._final(sync, now)
+            raise
+
+    def _follow(
+        self, sync: SyncClient, set_time: Callable[[float], None], phase_timeout_s: float
+    ) -> bool:
+        while True:
+            phase = sync.next_phase(phase_timeout_s)
+            if phase is None:
+                log.error("node %d: no phase for %.0f s: giving up", self.node_id, phase_timeout_s)
+                self._final(sync, self.clock())
+                return False
+            if phase.seq <= self._last_seq and phase.kind is not PhaseKind.END:
+                self.counters["phases_stale"] += 1
+                continue
+            set_time(phase.t)
+            if phase.kind is PhaseKind.END:
+                # The last DELIVER's acknowledgements are in: take them before the report.
+                latest = self.link.telemetry
+                if latest is not None:
+                    self.driver.on_frames(phase.t, self.mesh.poll(phase.t, latest.position))
+                self._final(sync, phase.t)
+                return True
+            self._last_seq = phase.seq
+            sync.ack(self.lockstep_phase(phase, sync))
+
+    def lockstep_phase(self, phase: Phase, sync: SyncClient) -> Ack:
+        """One phase: link, mesh in, the core, mesh out, commands, records."""
+        now = phase.t
+        driver = self.driver
+        fresh = self.link.poll(now)
+        if fresh is not None:
+            self._fresh = fresh
+        if phase.kind is PhaseKind.STEP and self._fresh is not None:
+            # The core hears its autopilot in STEP phases only, as the engine's agents do.
+            self.counters["telemetry"] += 1
+            driver.on_telemetry(now, self._fresh)
+            self._fresh = None
+        latest = self.link.telemetry
+        position = latest.position if latest is not None else None
+        if position is not None:
+            frames = self.mesh.poll(now, position)
+            self.counters["frames_in"] += len(frames)
+            driver.on_frames(now, frames)
+        result = driver.run_phase(phase)
+        for frame in result.frames:
+            self._send(now, position, frame)
+        for command in driver.commands():
+            self.link.send(command)
+            self.counters["commands_sent"] += 1
+        records = driver.records()
+        if records:
+            self.counters["records"] += len(records)
+            sync.report(
+                Report(self.node_id, [(r.time_s, r.node_id, r.kind, r.details) for r in records])
+            )
+            for record in records:
+                self._on_record(record)
+        generated = route = 0
+        if phase.kind is PhaseKind.STEP and self.agent.target_id is not None:
+            generated = self.agent.radio.ledger.totals(window=False)["generated"]
+            route = self.agent.routing.active_route(self.node_id) is not None
+        return Ack(
+            self.node_id,
+            phase.seq,
+            result.control,
+            result.backlog,
+            result.busy,
+            result.bursts_to,
+            generated,
+            bool(route),
+        )
+
+    def _send(self, now: float, position: tuple[float, float] | None, frame: Frame) -> None:
+        if position is None:
+            self.counters["frames_dropped"] += 1  # no position yet: cannot gate
+            return
+        try:
+            self.mesh.send(now, position, frame)
+        except EnvelopeError as err:
+            self.counters["frames_dropped"] += 1
+            log.warning("node %d: frame not sent: %s", self.node_id, err)
+        else:
+            self.counters["frames_out"] += 1
+
+    def _final(self, sync: SyncClient, now: float) -> None:
+        final = self.driver.final_report(now)
+        final["counters"] = {
+            **final["counters"],
+            **{f"process_{k}": v for k, v in self.counters.items()},
+            **{f"mesh_{k}": v for k, v in self.mesh.counters.items()},
+            **{f"mavlink_{k}": v for k, v in self.link.counters.items()},
+            **{f"sync_{k}": v for k, v in sync.counters.items()},
+        }
+        sync.report(Report(self.node_id, final=final))
 
     def close(self) -> None:
         """Close the mesh (its Zenoh session, if it opened it) and the link. Idempotent."""

@@ -165,7 +165,7 @@ def _set_message_interval(ep: VehicleEndpoint, c: CommandIn, now: float) -> int:
     elif us < 0:
         interval = 0.0
     else:
-        interval = us * 1e-6
+        interval = us / 1e6
     return ACCEPTED if ep.schedule.set_interval(msg_id, interval, now) else DENIED
 
 
@@ -173,7 +173,7 @@ def _get_message_interval(ep: VehicleEndpoint, c: CommandIn, now: float) -> int:
     msg_id = int(c.params[0])
     interval = ep.schedule.interval_of(msg_id)
     ep.queue_now(
-        M.MAVLink_message_interval_message(msg_id, int(interval * 1e6) if interval else -1)
+        M.MAVLink_message_interval_message(msg_id, round(interval * 1e6) if interval else -1)
     )
     return ACCEPTED
 

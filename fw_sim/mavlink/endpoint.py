@@ -94,7 +94,12 @@ class VehicleEndpoint:
             oldest = min(dynamic, key=lambda p: self.peers[p])
             del self.peers[oldest]
             self._parsers.pop(oldest, None)
+        new = peer not in self.peers
         self.peers[peer] = now
+        if new and not self.silent:
+            # Greet a new ground station at once rather than at the next 1 Hz beat: under a
+            # lockstep clock that does not move while it connects, it would wait forever.
+            self._reply(self.build_by_id(M.MAVLINK_MSG_ID_HEARTBEAT, now), peer)
 
     @property
     def silent(self) -> bool:
@@ -353,7 +358,7 @@ class VehicleEndpoint:
         else:
             # Nobody to tell: keep the schedule moving but build nothing.
             self.vehicle.events.clear()
-        if now + 1e-9 >= self._next_heartbeat:
+        if now + telemetry.DUE_EPSILON >= self._next_heartbeat:
             if listening:
                 self.queue_now(self.build_by_id(M.MAVLINK_MSG_ID_HEARTBEAT, now))
             self._next_heartbeat += HEARTBEAT_INTERVAL

@@ -65,9 +65,20 @@ STREAM_GROUPS[M.MAV_DATA_STREAM_ALL] = tuple(
 
 Builder = Callable[[SimVehicle, float], Any]
 
+DUE_EPSILON = 1e-6
+"""Seconds: a deadline this little after ``now`` is due at ``now``. Simulated time is a whole
+number of physics steps times ``dt`` and deadlines are multiples of an interval, so the two
+disagree in the last bits (12 * 0.05 = 0.6000000000000001); without the slack a 5 Hz stream
+stepped at exactly 0.2 s would now and then slip a message to the next step."""
+
 
 def _boot_ms(v: SimVehicle, now: float) -> int:
-    return int((now - v.boot_time) * 1000) & 0xFFFFFFFF
+    # The 1e-6 ms keeps 803 * 0.02 s (16.059999999999999) from truncating to 16059 ms.
+    return int((now - v.boot_time) * 1000 + 1e-6) & 0xFFFFFFFF
+
+
+def _usec(now: float) -> int:
+    return int(now * 1e6 + 1e-3)
 
 
 def build_sys_status(v: SimVehicle, now: float) -> Any:
@@ -140,7 +151,7 @@ def build_gps_raw_int(v: SimVehicle, now: float) -> Any:
     alt_mm = int((v.home_alt_amsl + float(fleet.alt[i])) * 1000)
     cog = int(math.degrees(float(fleet.heading[i])) * 100) % 36000
     return M.MAVLink_gps_raw_int_message(
-        int(now * 1e6),
+        _usec(now),
         M.GPS_FIX_TYPE_3D_FIX,
         lat,
         lon,
@@ -248,7 +259,7 @@ def build_home_position(v: SimVehicle, now: float) -> Any:
         0.0,
         0.0,
         0.0,
-        int(now * 1e6),
+        _usec(now),
     )
 
 
@@ -294,7 +305,12 @@ BUILDERS: dict[int, Builder] = {
 
 
 class StreamSchedule:
-    """Per-message intervals and next-send deadlines, all in simulated seconds."""
+    """Per-message intervals and next-send deadlines, all in simulated seconds.
+
+    A stream's deadlines are ``anchor + n * interval`` (the anchor being when its rate was
+    set), computed afresh each time rather than summed, so they do not drift however long
+    the run: a stream stepped at exactly its interval gives exactly one message per step.
+    """
 
     def __init__(self, rates: dict[int, float] | None = None, start: float = 0.0) -> None:
         self._defaults = dict(DEFAULT_RATES if rates is None else rates)
@@ -302,6 +318,8 @@ class StreamSchedule:
             mid: 1.0 / hz for mid, hz in self._defaults.items() if hz > 0
         }
         self.next_due: dict[int, float] = dict.fromkeys(self.intervals, start)
+        self._anchor: dict[int, float] = dict.fromkeys(self.intervals, start)
+        self._slot: dict[int, int] = dict.fromkeys(self.intervals, 0)
 
     def set_interval(self, msg_id: int, interval: float | None, now: float) -> bool:
         """interval None restores the default; <= 0 stops the message. False if unknown."""
@@ -313,9 +331,13 @@ class StreamSchedule:
         if interval <= 0:
             self.intervals.pop(msg_id, None)
             self.next_due.pop(msg_id, None)
+            self._anchor.pop(msg_id, None)
+            self._slot.pop(msg_id, None)
         else:
             self.intervals[msg_id] = interval
             self.next_due[msg_id] = now
+            self._anchor[msg_id] = now
+            self._slot[msg_id] = 0
         return True
 
     def interval_of(self, msg_id: int) -> float:
@@ -330,17 +352,22 @@ class StreamSchedule:
         return True
 
     def due(self, now: float) -> list[int]:
-        """Message ids due at ``now``; their deadlines move on by whole intervals."""
+        """Message ids due at ``now``; their deadlines move on to the next slot after it."""
         out: list[int] = []
+        limit = now + DUE_EPSILON
         for mid, t in self.next_due.items():
-            if t <= now + 1e-9:
+            if t <= limit:
                 out.append(mid)
                 interval = self.intervals[mid]
-                # Skip missed slots instead of bursting after a stall.
-                nxt = t + interval
-                if nxt <= now:
-                    nxt = now + interval
-                self.next_due[mid] = nxt
+                anchor = self._anchor[mid]
+                slot = self._slot[mid] + 1
+                if anchor + slot * interval <= limit:
+                    # Skip missed slots instead of bursting after a stall.
+                    slot = math.floor((limit - anchor) / interval) + 1
+                    while anchor + slot * interval <= limit:
+                        slot += 1
+                self._slot[mid] = slot
+                self.next_due[mid] = anchor + slot * interval
         return out
 
     def next_deadline(self) -> float | None:

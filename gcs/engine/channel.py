@@ -26,6 +26,21 @@ from uav_agent.radio.layer import RadioParams
 from uav_agent.radio.tdma import conflict_matrix, demand_shares
 
 
+def frame_shares(
+    backlogged: npt.NDArray[np.float64],
+    alive: npt.NDArray[np.float64],
+    backlog: Sequence[int],
+    radius_m: float,
+    radio: RadioParams,
+) -> npt.NDArray[np.float64]:
+    """A MAC frame's data slots for the backlogged nodes (true positions ``backlogged``),
+    contending within two hops over every live node (``alive``): the radio model's TDMA."""
+    conflict = conflict_matrix(backlogged, alive, radius_m)
+    return demand_shares(
+        np.asarray(backlog), conflict, radio.slots_per_frame, radio.min_control_slots
+    )
+
+
 class DataChannel:
     """TDMA frames for ``nodes`` (index = node id: 0 the BS, then the UAVs)."""
 
@@ -57,10 +72,13 @@ class DataChannel:
         backlogged = [k for k in active if nodes[k].radio.backlog() > 0]
         touched = set(active)
         if backlogged:
-            idx = np.asarray(backlogged)
-            conflict = conflict_matrix(positions[idx], positions[alive], self.radius_m)
-            backlog = np.asarray([nodes[k].radio.backlog() for k in backlogged])
-            shares = demand_shares(backlog, conflict, self.slots, self.radio.min_control_slots)
+            shares = frame_shares(
+                positions[np.asarray(backlogged)],
+                positions[alive],
+                [nodes[k].radio.backlog() for k in backlogged],
+                self.radius_m,
+                self.radio,
+            )
             arrivals: list[tuple[int, int, DataBurst]] = []
             r2 = self.radius_m * self.radius_m
             bits = self.radio.packet_bytes * 8

@@ -33,9 +33,9 @@ from fw_sim.autopilot.modes import PlaneMode
 from fw_sim.autopilot.vehicle import SimVehicle, Target
 from fw_sim.geo import GeoFrame
 from fw_sim.model.fleet import Fleet
-from fw_sim.model.params import AirframeParams, BatteryParams
 from gcs.engine.channel import DataChannel
 from gcs.engine.radio import RangeGate
+from gcs.engine.world import airframe_params, battery_params, draw_world, node_seeds
 from gcs.metrics import SeedMetrics, SwarmMetricsRecorder
 from gcs.metrics.routing import FlowRow, routing_metrics
 from uav_agent.config import Scenario
@@ -44,6 +44,7 @@ from uav_agent.core.base_station import BaseStation
 from uav_agent.core.io import Frame, GoTo, Loiter, Record, Telemetry
 from uav_agent.core.mesh_node import MeshNode
 from uav_agent.core.params import AgentParams, agent_params_from_scenario
+from uav_agent.core.sensor import TargetSensor
 from uav_agent.mesh.packet_types import HEADER_SIZE, PacketType
 from uav_agent.mobility.mask import MaskOrientation
 from uav_agent.mobility.records import OracleView
@@ -82,16 +83,6 @@ class EngineResult:
     ledger: PacketLedger | None = None
 
 
-def battery_params(s: Scenario) -> BatteryParams:
-    e = s.energy
-    # speed_drain is per metre flown, i.e. per second per m/s: the same number as speed_rate.
-    return BatteryParams(
-        idle_rate=e.idle_drain_pct_per_s,
-        speed_rate=e.speed_drain_pct_per_m,
-        bank_rate=e.bank_drain_pct_per_s,
-    )
-
-
 class SwarmEngine:
     """A whole run of one scenario and seed; call ``run()`` once."""
 
@@ -109,37 +100,18 @@ class SwarmEngine:
         s = scenario
         n = s.swarm.uavs
         self.n = n
-        seq = np.random.SeedSequence(seed)
-        world_seq, bs_seq, *agent_seqs = seq.spawn(n + 2)
-        world = np.random.default_rng(world_seq)
+        world_seq, bs_seq, agent_seqs = node_seeds(seed, n)
         params = agent_params or agent_params_from_scenario(s)
         self.params = params
-        speed = s.swarm.speed_mps
-        airframe = AirframeParams(
-            cruise_speed=speed,
-            min_speed=min(10.0, speed),
-            max_speed=max(50.0, speed),
-            max_bank_deg=s.swarm.max_bank_deg,
-            cruise_altitude=s.swarm.altitude_m,
-        )
-        self.fleet = Fleet(n, airframe, battery_params(s), dt=s.run.physics_dt_s)
+        self.fleet = Fleet(n, airframe_params(s), battery_params(s), dt=s.run.physics_dt_s)
         frame = GeoFrame(s.world.origin_lat_deg, s.world.origin_lon_deg, s.world.origin_alt_m)
-        cx, cy = s.swarm.launch_center_m
-        hx, hy = s.swarm.launch_half_extent_m
-        launch = np.column_stack(
-            [world.uniform(cx - hx, cx + hx, n), world.uniform(cy - hy, cy + hy, n)]
-        )
-        headings = world.uniform(0.0, 360.0, n)
-        self.fleet.battery[:] = world.uniform(s.energy.initial_min_pct, s.energy.initial_max_pct, n)
-        # Failures: a fixed number of UAVs, each dying at a time uniform in the window.
-        self.failures: dict[int, float] = {}
-        k = s.failed_uavs
-        if k > 0:
-            chosen = world.choice(n, size=k, replace=False)
-            times = world.uniform(s.failures.window_start_s, s.failures.window_end_s, k)
-            for i, t in sorted(zip(chosen.tolist(), times.tolist(), strict=True)):
-                self.fleet.set_fail_time(i, t)
-                self.failures[i + 1] = t
+        drawn = draw_world(s, np.random.default_rng(world_seq))
+        launch = drawn.launch
+        headings = drawn.headings_deg
+        self.fleet.battery[:] = drawn.battery_pct
+        self.failures: dict[int, float] = dict(drawn.failures)
+        for node, t in self.failures.items():
+            self.fleet.set_fail_time(node - 1, t)
         self.vehicles: list[SimVehicle] = []
         for i in range(n):
             v = SimVehicle(
@@ -171,6 +143,7 @@ class SwarmEngine:
         self.recorder = SwarmMetricsRecorder.from_scenario(s, seed)
         grid = params.grid
         self.target_cells = [grid.cell_of(float(e), float(nn)) for e, nn in s.target_positions]
+        self.sensor = TargetSensor(grid.cell_m, self.target_cells)
         self.records: list[Record] = []
         self.dead_reported: set[int] = set()
         # Node k's true position: row 0 the BS, row i + 1 UAV i.
@@ -313,7 +286,6 @@ class SwarmEngine:
     def _sense_and_tell(self, t: float) -> None:
         """Each live agent hears its own autopilot and looks with its own sensor."""
         fleet = self.fleet
-        cell_m = self.params.grid.cell_m
         # One conversion to Python floats per array, not one per element.
         east = fleet.east.tolist()
         north = fleet.north.tolist()
@@ -326,7 +298,7 @@ class SwarmEngine:
         alt = fleet.alt.tolist()
         battery = fleet.battery.tolist()
         alive = fleet.alive.tolist()
-        targets = self.target_cells
+        sensor = self.sensor
         for i, agent in enumerate(self.agents):
             if not alive[i]:
                 self._mark_dead(i, t)
@@ -334,14 +306,9 @@ class SwarmEngine:
             agent.on_telemetry(
                 t, Telemetry((east[i], north[i]), (ve[i], vn[i]), alt[i], battery[i])
             )
-            if targets and agent.role is Role.SEARCH:
-                cell = (math.floor(east[i] / cell_m), math.floor(north[i] / cell_m))
-                for target_id, tc in enumerate(targets):
-                    if tc == cell:
-                        agent.on_target_seen(t, target_id, cell)
-                        if agent.target_id is not None:
-                            self.channel.add_source(i + 1)
-                        self._flush(t, [i + 1])
+            if agent.role is Role.SEARCH and sensor.look(agent, t, (east[i], north[i])):
+                self.channel.add_source(i + 1)
+                self._flush(t, [i + 1])
 
     def _mark_dead(self, i: int, t: float) -> None:
         node = i + 1

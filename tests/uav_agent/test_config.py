@@ -92,7 +92,7 @@ def test_the_paper_settings_are_shipped() -> None:
 def test_every_shipped_scenario_loads(path: Path) -> None:
     scenario = load_scenario(path)
     assert scenario.name == path.stem
-    assert scenario.swarm.uavs in (10, 30, 50)
+    assert scenario.swarm.uavs in (5, 10, 30, 50)
     assert scenario.swarm.speed_mps in (20.0, 40.0)
     assert scenario.failures.fraction in (0.0, 0.2, 0.3)
     assert scenario.target_positions

@@ -112,6 +112,17 @@ STREAMS: tuple[StreamRequest, ...] = (
     StreamRequest(int(M.MAVLINK_MSG_ID_HEARTBEAT), 1.0, False, None),
 )
 
+
+def _with_position_rate(hz: float) -> tuple[StreamRequest, ...]:
+    if not (math.isfinite(hz) and hz > 0):
+        raise ValueError(f"position_hz must be a positive number, got {hz}")
+    pos = int(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+    return tuple(
+        StreamRequest(r.msg_id, hz, r.required, r.stream_id) if r.msg_id == pos else r
+        for r in STREAMS
+    )
+
+
 Slot = Literal["guided", "mode", "arm", "interval"]
 Done = Callable[[int, float], None]
 """Completion callback: (MAV_RESULT or MAV_MISSION_RESULT, or _NO_ANSWER; now)."""
@@ -155,6 +166,7 @@ class MavlinkLink:
         clock: Callable[[], float] = time.monotonic,
         link_timeout_s: float = DEFAULT_LINK_TIMEOUT_S,
         reassert_guided: bool = True,
+        position_hz: float | None = None,
     ) -> None:
         if signing_key is not None and len(signing_key) != 32:
             raise ValueError(f"signing key must be 32 bytes, got {len(signing_key)}")
@@ -167,6 +179,8 @@ class MavlinkLink:
         self.source_component = source_component
         self.link_timeout_s = link_timeout_s
         self.reassert_guided = reassert_guided
+        # A lockstep run steps every physics tick: it wants a position every tick.
+        self.streams = STREAMS if position_hz is None else _with_position_rate(position_hz)
         self.counters: Counter[str] = Counter()
         self._clock = clock
         self._conn: Any = mavutil.mavlink_connection(
@@ -605,7 +619,7 @@ class MavlinkLink:
         if self._use_data_stream:
             self._request_data_streams()
             return
-        self._stream_queue = list(STREAMS)
+        self._stream_queue = list(self.streams)
         self._next_interval(now)
 
     def _next_interval(self, now: float) -> None:
@@ -645,7 +659,7 @@ class MavlinkLink:
 
     def _request_data_streams(self) -> None:
         assert self._target is not None
-        for req in STREAMS:
+        for req in self.streams:
             if req.stream_id is not None:
                 self._transmit(
                     self._conn.mav.request_data_stream_encode(

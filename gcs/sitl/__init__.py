@@ -1,0 +1,1 @@
+"""The ground-station side of a SITL run: talking to real MAVLink vehicles over UDP."""

@@ -1,0 +1,155 @@
+"""``gcs run``: the command line of a SITL run (parsing and the progress line only)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+from pathlib import Path
+from types import FrameType
+
+from tqdm import tqdm
+
+from uav_agent.config import ScenarioError, load_scenario
+
+RUN_EPILOG = """\
+examples:
+  gcs run scenarios/sitl-small.yaml --out results/sitl-small
+  gcs run scenarios/c1.yaml --set swarm.uavs=30 --scheme tc-pipe --rate 1 --seed 3 \\
+      --set run.duration_s=600 --out results/c1-sitl
+  gcs run scenarios/sitl-small.yaml --speedup 5      # paced: 5 simulated s per wall s
+
+what starts (all on 127.0.0.1): this process (Zenoh router, the base station, the run
+clock, the telemetry monitor, the metrics), one fw-sim with every vehicle in lockstep, and
+one uav-agent per UAV. Watch a UAV live: fw-sim's vehicle k listens on UDP port
+BASE+k-1 (printed at the start and in DIR/sitl/fw_sim.log); point MAVProxy at it, e.g.
+  mavproxy.py --master udpout:127.0.0.1:PORT
+or add a UDP link to it in QGroundControl (Comm Links > UDP, server 127.0.0.1:PORT).
+
+results (DIR): the same files as `gcs simulate` (metrics.json, coverage.csv, flows.csv,
+events.jsonl, plots, scenario.yaml), plus DIR/tlogs/uavNNN.tlog (each UAV's MAVLink
+telemetry, e.g. `mavlogdump.py DIR/tlogs/uav001.tlog`) and DIR/sitl/ (every process's log,
+the vehicle layout). Ctrl-C stops every process and writes what was measured, marked
+partial (exit 130). Exit 1 if the run could not start.
+"""
+
+
+def add_run_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    run = sub.add_parser(
+        "run",
+        help="run a scenario as a multiprocess SITL (fw-sim + one uav-agent per UAV)",
+        description="Run SCENARIO as a software-in-the-loop experiment: one fw-sim process "
+        "flying every vehicle, one uav-agent process per UAV (MAVLink to its vehicle, Zenoh "
+        "mesh to the others) and this ground station as the base station and run clock; "
+        "then write a results folder like `gcs simulate`'s.",
+        epilog=RUN_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    run.add_argument("scenario", type=Path, help="scenario YAML file (see scenarios/)")
+    run.add_argument(
+        "--out", type=Path, default=None, help="results folder (default results/<name>-sitl)"
+    )
+    run.add_argument(
+        "--seed", type=int, default=None, help="run seed (default: the scenario's run.seed)"
+    )
+    run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario field by its dotted path (repeatable)",
+    )
+    run.add_argument("--scheme", default=None, help="routing scheme (= --set routing.scheme=)")
+    run.add_argument(
+        "--rate", type=float, default=None, help="data rate per target, Mbit/s (= --set radio...)"
+    )
+    run.add_argument(
+        "--speedup",
+        type=float,
+        default=None,
+        metavar="X",
+        help="pace the run clock at X simulated seconds per wall second "
+        "(default: lockstep, as fast as every process can step)",
+    )
+    run.add_argument(
+        "--zenoh",
+        default=None,
+        metavar="ENDPOINT",
+        help="the router's listen endpoint, e.g. tcp/127.0.0.1:7447 (default: a free "
+        "loopback port); agents on another host join with --zenoh tcp/HOST:PORT",
+    )
+    run.add_argument("--base-port", type=int, default=None, help="fw-sim's first vehicle UDP port")
+    run.add_argument(
+        "--signing-key",
+        default=None,
+        metavar="HEX",
+        help="MAVLink 2 signing key (64 hex digits) for fw-sim and every agent",
+    )
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
+    from gcs.sitl.run import LiveStatus, SitlError, SitlOptions, SitlRun
+
+    try:
+        scenario = load_scenario(args.scenario, overrides)
+    except ScenarioError as exc:
+        print(f"gcs: error: {exc}", file=sys.stderr)
+        return 2
+    key = None
+    if args.signing_key is not None:
+        try:
+            key = bytes.fromhex(args.signing_key)
+        except ValueError:
+            key = b""
+        if len(key) != 32:
+            print("gcs: error: --signing-key: expected 64 hex digits", file=sys.stderr)
+            return 2
+    if args.speedup is not None and not args.speedup > 0:
+        print("gcs: error: --speedup: expected a positive number", file=sys.stderr)
+        return 2
+    out = args.out or Path("results") / f"{scenario.name}-sitl"
+    seed = scenario.run.seed if args.seed is None else args.seed
+    options = SitlOptions(
+        out_dir=out,
+        seed=seed,
+        speedup=args.speedup,
+        zenoh_endpoint=args.zenoh,
+        base_port=args.base_port,
+        signing_key=key,
+    )
+    bar = None
+    if not args.quiet:
+        bar = tqdm(total=round(scenario.run.duration_s), unit="sim s", dynamic_ncols=True)
+
+    def progress(st: LiveStatus) -> None:
+        assert bar is not None
+        bar.update(round(st.t) - bar.n)
+        pdr = "-" if st.generated == 0 else f"{st.pdr:.1f}%"
+        bar.set_postfix_str(
+            f"t={st.t:.0f}s flows up {st.flows_up}/{st.flows} PDR {pdr} "
+            f"live {st.live} failed {st.failed}",
+            refresh=False,
+        )
+
+    # SIGTERM ends a run as Ctrl-C does: children stopped, partial results written.
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        result = SitlRun(scenario, options, progress if bar is not None else None).run()
+    except SitlError as exc:
+        print(f"gcs: error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if bar is not None:
+            bar.close()
+    state = "PARTIAL results" if result.partial else "results"
+    logging.getLogger(__name__).info("%s", result.counters)
+    print(f"{state} of SITL seed {seed} ({result.sim_time_s:.0f} simulated s) in {out}")
+    return 130 if result.partial else 0
+
+
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt

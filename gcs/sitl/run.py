@@ -1,0 +1,725 @@
+"""``gcs run``: one multiprocess SITL run, with the ground station as base station and clock.
+
+Processes (all on loopback):
+
+- this one: the Zenoh router (in-process), the BS role (the same core as the engine's BS, on
+  the mesh like any node), the run clock, the channel emulator (the TDMA shares of the radio
+  model, from the nodes' reported backlogs and the vehicles' true positions), the telemetry
+  monitor (every vehicle's MAVLink stream: ground truth and one .tlog per UAV) and the
+  metrics;
+- one ``fw-sim`` with every vehicle, in lockstep (it steps only when told to);
+- one ``uav-agent --lockstep`` per UAV, flying its vehicle over MAVLink and talking to the
+  others over the range-gated Zenoh mesh.
+
+A tick of ``run.physics_dt_s``: fw-sim steps to ``t``; for each MAC frame in the tick, a DATA
+phase (the nodes report their backlog) and a SERVE phase (each sends its share); a STEP phase
+(telemetry, sensor, timers); DELIVER rounds at ``t`` while control packets answer each other.
+A phase ends when every live node has acknowledged it (:mod:`uav_agent.sitl.protocol`).
+
+Failures: a UAV drawn to fail (the same draw as the engine's) dies in fw-sim at its time
+(``fail_time_s`` in the layout) and its agent is stopped at the first tick at or after it; an
+agent that crashes or stops answering counts as a failure, its vehicle is killed, and the run
+goes on. Ctrl-C (or SIGTERM) ends the run at the current tick: the nodes still send their
+reports and the results are written, marked partial. Every child is stopped on every exit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import math
+import socket
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fw_sim.geo import GeoFrame
+from gcs.engine.channel import frame_shares
+from gcs.engine.swarm import EngineResult
+from gcs.engine.world import World, airframe_params, battery_params, draw_world, node_seeds
+from gcs.metrics import SwarmMetricsRecorder
+from gcs.metrics.routing import routing_metrics
+from gcs.results.atomic import atomic_write_text
+from gcs.simulate import write_run
+from gcs.sitl.children import Children
+from gcs.sitl.telemetry import TelemetryMonitor
+from uav_agent.adapters.zenoh_mesh import ZenohMesh, close_session, open_router
+from uav_agent.adapters.zenoh_sync import SyncServer
+from uav_agent.config import Scenario, dump_scenario_yaml
+from uav_agent.core.base_station import BaseStation
+from uav_agent.core.io import Record
+from uav_agent.core.params import agent_params_from_scenario
+from uav_agent.radio.ledger import PacketLedger
+from uav_agent.sitl.node_driver import NodeDriver
+from uav_agent.sitl.protocol import Ack, Phase, PhaseKind, Report
+
+log = logging.getLogger(__name__)
+
+BS_ID = 0
+SAMPLE_PERIOD_S = 1.0
+"""How often the metrics sample the ground truth (the engine's default)."""
+MAX_ROUNDS = 1000
+"""DELIVER rounds at one instant before the run gives up on an echo (logged)."""
+
+
+class SitlError(RuntimeError):
+    """The run could not start (a child failed to come up) or lost its simulator."""
+
+
+@dataclass(frozen=True, slots=True)
+class SitlOptions:
+    out_dir: Path
+    seed: int
+    speedup: float | None = None
+    """Run clock pace, simulated seconds per wall second; None: as fast as lockstep goes."""
+    zenoh_endpoint: str | None = None
+    """The router's listen endpoint; None: a free loopback port."""
+    base_port: int | None = None
+    """fw-sim's first vehicle UDP port (one per vehicle); None: a free block."""
+    duration_s: float | None = None
+    """Simulated seconds to run; None: the scenario's ``run.duration_s``."""
+    connect_timeout_s: float = 120.0
+    """Wall seconds for fw-sim and every agent to come up."""
+    ack_timeout_s: float = 30.0
+    """Wall seconds a live agent may take over one phase before it counts as hung."""
+    signing_key: bytes | None = None
+    agent_log_level: str = "WARNING"
+    tlogs: bool = True
+
+
+@dataclass(slots=True)
+class _Uav:
+    node: int
+    port: int
+    live: bool = True
+    failed_at: float | None = None
+    reason: str | None = None
+    report: dict[str, Any] | None = None
+
+
+@dataclass(slots=True)
+class LiveStatus:
+    """What the live line shows."""
+
+    t: float = 0.0
+    flows: int = 0
+    flows_up: int = 0
+    generated: int = 0
+    delivered: int = 0
+    live: int = 0
+    failed: int = 0
+    pids: dict[str, int] = field(default_factory=dict)
+    """The running children by name (fw-sim, uavNNN): for tools that watch them."""
+
+    @property
+    def pdr(self) -> float:
+        return 100.0 * self.delivered / self.generated if self.generated else math.nan
+
+
+@dataclass(slots=True)
+class SitlRun:
+    scenario: Scenario
+    options: SitlOptions
+    on_progress: Callable[[LiveStatus], None] | None = None
+    status: LiveStatus = field(default_factory=LiveStatus)
+    counters: dict[str, int] = field(default_factory=dict)
+
+    def run(self) -> EngineResult:
+        """Run, write the results folder, stop everything; the result (partial on Ctrl-C)."""
+        runner = _Runner(self.scenario, self.options, self.on_progress, self.status)
+        try:
+            return runner.run()
+        finally:
+            runner.shutdown()
+            self.counters = dict(runner.counters)
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _free_udp_block(count: int) -> int:
+    """A base port with ``count`` consecutive free UDP ports after it (best effort)."""
+    rng = np.random.default_rng()
+    for _ in range(50):
+        base = int(rng.integers(20000, 60000 - count))
+        socks: list[socket.socket] = []
+        try:
+            for k in range(count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise SitlError(f"no block of {count} free UDP ports found on 127.0.0.1")
+
+
+class _Runner:
+    def __init__(
+        self,
+        scenario: Scenario,
+        options: SitlOptions,
+        on_progress: Callable[[LiveStatus], None] | None,
+        status: LiveStatus,
+    ) -> None:
+        self.s = scenario
+        self.o = options
+        self.on_progress = on_progress
+        self.status = status
+        self.counters: dict[str, int] = {}
+        s = scenario
+        self.n = s.swarm.uavs
+        self.params = agent_params_from_scenario(s)
+        self.dt = s.run.physics_dt_s
+        self.end = s.run.duration_s if options.duration_s is None else options.duration_s
+        self.end = min(self.end, s.run.duration_s)
+        world_seq, bs_seq, _ = node_seeds(options.seed, self.n)
+        self.world: World = draw_world(s, np.random.default_rng(world_seq))
+        self.bs = BaseStation(self.params, np.random.default_rng(bs_seq))
+        self.bs_driver = NodeDriver(self.bs)
+        self.geo = GeoFrame(s.world.origin_lat_deg, s.world.origin_lon_deg, s.world.origin_alt_m)
+        self.out = options.out_dir
+        self.sitl_dir = self.out / "sitl"
+        self.children = Children()
+        self.router: Any = None
+        self.sync: SyncServer | None = None
+        self.bs_mesh: ZenohMesh | None = None
+        self.monitor: TelemetryMonitor | None = None
+        self.fw_sock: socket.socket | None = None
+        self.fw_addr: tuple[str, int] | None = None
+        self.uavs: dict[int, _Uav] = {}
+        self.seq = 0
+        self.records: list[Record] = []
+        self.recorder = SwarmMetricsRecorder.from_scenario(s, options.seed)
+        self.busy: set[int] = set()
+        self.last_backlog: dict[int, int] = {}
+        self.generated: dict[int, int] = {}
+        self.routes_up: set[int] = set()
+        self.t = 0.0
+        self.window = (s.run.metrics_start_s, s.run.metrics_end_s)
+
+    # --- start ------------------------------------------------------------------------------
+
+    def _start(self) -> None:
+        s, o = self.s, self.o
+        self.sitl_dir.mkdir(parents=True, exist_ok=True)
+        tlog_dir = self.out / "tlogs" if o.tlogs else None
+        scenario_file = self.sitl_dir / "scenario.yaml"
+        atomic_write_text(scenario_file, dump_scenario_yaml(s))
+        layout_file = self.sitl_dir / "layout.json"
+        atomic_write_text(layout_file, json.dumps(self._layout(), indent=1))
+        endpoint = o.zenoh_endpoint or f"tcp/127.0.0.1:{_free_port()}"
+        self.router = open_router(endpoint)
+        self.sync = SyncServer(self.router)
+        radius = self.params.radio_range_m
+        self.bs_mesh = ZenohMesh(
+            BS_ID,
+            None,
+            radius,
+            cell_m=max(1000.0, radius),
+            session=self.router,
+            position=self.params.bs_position,
+        )
+        sysids = list(range(1, self.n + 1))
+        self.monitor = TelemetryMonitor(
+            self.geo, sysids, tlog_dir=tlog_dir, unix_time_at_start=time.time()
+        )
+        base = o.base_port if o.base_port is not None else _free_udp_block(self.n)
+        ready = self.sitl_dir / "fw_sim.ready.json"
+        ready.unlink(missing_ok=True)
+        mon_host, mon_port = self.monitor.address
+        fw_argv = [
+            sys.executable,
+            "-m",
+            "fw_sim.cli",
+            "--layout",
+            str(layout_file),
+            "--origin",
+            f"{self.geo.origin_lat},{self.geo.origin_lon},{self.geo.origin_alt}",
+            "--airborne",
+            "GUIDED",
+            "--base-port",
+            str(base),
+            "--port-step",
+            "1",
+            "--gcs",
+            f"{mon_host}:{mon_port}",
+            "--lockstep-port",
+            "0",
+            "--ready-file",
+            str(ready),
+            "--dt",
+            str(self.dt),
+            "--seed",
+            str(o.seed),
+            "--log-level",
+            "WARNING",
+        ]
+        if o.signing_key is not None:
+            fw_argv += ["--signing-key", o.signing_key.hex()]
+        self.children.start("fw-sim", fw_argv, self.sitl_dir / "fw_sim.log")
+        info = self._wait_ready(ready, o.connect_timeout_s)
+        ports = [int(p) for p in info["ports"]]
+        self.fw_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.fw_sock.bind(("127.0.0.1", 0))
+        self.fw_addr = ("127.0.0.1", int(info["lockstep_port"]))
+        for node in sysids:
+            port = ports[node - 1]
+            self.uavs[node] = _Uav(node, port)
+            argv = [
+                sys.executable,
+                "-m",
+                "uav_agent.cli",
+                "--sysid",
+                str(node),
+                "--mavlink",
+                f"udpout:127.0.0.1:{port}",
+                "--zenoh",
+                endpoint,
+                "--scenario",
+                str(scenario_file),
+                "--seed",
+                str(o.seed),
+                "--lockstep",
+                "--connect-timeout",
+                str(o.connect_timeout_s),
+                "--phase-timeout",
+                str(max(60.0, 2 * o.ack_timeout_s)),
+                "--log-level",
+                o.agent_log_level,
+            ]
+            if o.signing_key is not None:
+                argv += ["--signing-key", o.signing_key.hex()]
+            self.children.start(f"uav{node:03d}", argv, self.sitl_dir / f"uav{node:03d}.log")
+        self._wait_agents(o.connect_timeout_s)
+
+    def _layout(self) -> dict[str, Any]:
+        s, w = self.s, self.world
+        af = airframe_params(s)
+        bp = battery_params(s)
+        return {
+            "version": 1,
+            "airframe": {
+                "cruise_speed": af.cruise_speed,
+                "min_speed": af.min_speed,
+                "max_speed": af.max_speed,
+                "max_bank_deg": af.max_bank_deg,
+                "cruise_altitude": af.cruise_altitude,
+            },
+            "battery": {
+                "idle_rate": bp.idle_rate,
+                "speed_rate": bp.speed_rate,
+                "bank_rate": bp.bank_rate,
+            },
+            "loiter_radius": s.swarm.loiter_radius_m,
+            "vehicles": [
+                {
+                    "sysid": i + 1,
+                    "east": float(w.launch[i, 0]),
+                    "north": float(w.launch[i, 1]),
+                    "heading_deg": float(w.headings_deg[i]),
+                    "battery_pct": float(w.battery_pct[i]),
+                    "fail_time_s": w.failures.get(i + 1),
+                }
+                for i in range(self.n)
+            ],
+        }
+
+    def _wait_ready(self, ready: Path, timeout_s: float) -> dict[str, Any]:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if ready.exists():
+                data: dict[str, Any] = json.loads(ready.read_text())
+                return data
+            child = self.children.children["fw-sim"]
+            if child.returncode is not None:
+                raise SitlError(
+                    f"fw-sim exited with status {child.returncode} before it was ready: "
+                    f"{self.children.tail('fw-sim', 3)}"
+                )
+            time.sleep(0.05)
+        raise SitlError(f"fw-sim not ready after {timeout_s:.0f} s (log: {self.sitl_dir})")
+
+    def _wait_agents(self, timeout_s: float) -> None:
+        assert self.sync is not None and self.monitor is not None
+        waiting = set(self.uavs)
+        deadline = time.monotonic() + timeout_s
+        while waiting and time.monotonic() < deadline:
+            self.monitor.poll(0.0)
+            ack = self.sync.recv_ack(0.2)
+            if ack is not None and ack.seq == 0:
+                waiting.discard(ack.node_id)
+            for child in self.children.exited():
+                node = self._node_of(child.name)
+                if node is not None and node in waiting:
+                    waiting.discard(node)
+                    self._fail(node, 0.0, "crash", kill_vehicle=True)
+                    log.error(
+                        "%s exited (status %s) before it was ready: %s",
+                        child.name,
+                        child.returncode,
+                        self.children.tail(child.name, 3),
+                    )
+                elif child.name == "fw-sim":
+                    raise SitlError(f"fw-sim exited: {self.children.tail('fw-sim', 3)}")
+        for node in sorted(waiting):
+            log.error("uav%03d not ready after %.0f s: stopped", node, timeout_s)
+            self._fail(node, 0.0, "crash", kill_vehicle=True)
+        if not any(u.live for u in self.uavs.values()):
+            raise SitlError(f"no agent came up (logs: {self.sitl_dir})")
+
+    @staticmethod
+    def _node_of(name: str) -> int | None:
+        return int(name[3:]) if name.startswith("uav") else None
+
+    # --- the clock --------------------------------------------------------------------------
+
+    def run(self) -> EngineResult:
+        partial = False
+        error: SitlError | None = None
+        try:
+            self._start()
+            self._loop()
+        except KeyboardInterrupt:
+            partial = True
+            log.warning("stopped at t = %.1f s: the results are partial", self.t)
+        except SitlError as err:
+            if not self.uavs:
+                raise  # nothing started: nothing to write
+            partial, error = True, err
+            log.error("run stopped at t = %.1f s: %s", self.t, err)
+        result = self._finish(partial)
+        if error is not None:
+            raise error
+        return result
+
+    def _loop(self) -> None:
+        assert self.monitor is not None
+        dt = self.dt
+        steps = round(self.end / dt)
+        sample_every = max(1, round(SAMPLE_PERIOD_S / dt))
+        mac_s = self.params.radio.mac_frame_s
+        mac_done = 0
+        wall0 = time.monotonic()
+        self._sample(0.0)
+        for k in range(1, steps + 1):
+            t = k * dt
+            self.t = t
+            if self.o.speedup is not None:
+                lag = t / self.o.speedup - (time.monotonic() - wall0)
+                if lag > 0:
+                    time.sleep(lag)
+            self._step_sim(t)
+            self.monitor.poll(t)
+            self._failures_due(t)
+            last = math.floor(t / mac_s + 1e-9)
+            for f in range(mac_done + 1, last + 1):
+                self._mac_frame(f * mac_s, t)
+            mac_done = last
+            self._rounds(PhaseKind.STEP, t)
+            if k % sample_every == 0:
+                self._sample(t)
+            if self.on_progress is not None:
+                self._status(t)
+
+    def _step_sim(self, t: float) -> None:
+        assert self.fw_sock is not None and self.fw_addr is not None
+        msg = f"STEP {t:.6f}".encode()
+        self.fw_sock.sendto(msg, self.fw_addr)
+        self.fw_sock.settimeout(5.0)
+        for _ in range(20):
+            try:
+                data, _ = self.fw_sock.recvfrom(256)
+            except TimeoutError:
+                if self.children.children["fw-sim"].returncode is not None:
+                    raise SitlError(
+                        f"fw-sim exited at t = {t:.1f} s: {self.children.tail('fw-sim', 3)}"
+                    ) from None
+                self.fw_sock.sendto(msg, self.fw_addr)
+                continue
+            if data.startswith(b"DONE"):
+                return
+            if data.startswith(b"ERR"):
+                raise SitlError(f"fw-sim refused {msg.decode()}: {data.decode(errors='replace')}")
+        raise SitlError(f"fw-sim did not step to t = {t:.1f} s")
+
+    def _mac_frame(self, tf: float, t: float) -> None:
+        if not self.busy:
+            return
+        acks = self._phase(PhaseKind.DATA, tf)
+        backlog = {k: a.backlog for k, a in acks.items() if a.backlog > 0}
+        shares: dict[int, float] = {}
+        if backlog:
+            nodes = sorted(backlog)
+            pos = self._positions()
+            alive = [BS_ID, *(u.node for u in self.uavs.values() if u.live)]
+            got = frame_shares(
+                pos[np.asarray(nodes)],
+                pos[np.asarray(alive)],
+                [backlog[k] for k in nodes],
+                self.params.radio_range_m,
+                self.params.radio,
+            )
+            shares = {k: float(v) for k, v in zip(nodes, got.tolist(), strict=True) if v > 0}
+        self._rounds(PhaseKind.SERVE, tf, shares)
+
+    def _rounds(self, kind: PhaseKind, t: float, shares: dict[int, float] | None = None) -> None:
+        acks = self._phase(kind, t, shares)
+        for _ in range(MAX_ROUNDS):
+            if not any(a.control for a in acks.values()):
+                return
+            acks = self._phase(PhaseKind.DELIVER, t)
+        log.error("control frames still echoing after %d rounds at t = %.3f", MAX_ROUNDS, t)
+
+    def _phase(
+        self, kind: PhaseKind, t: float, shares: dict[int, float] | None = None
+    ) -> dict[int, Ack]:
+        """Publish one phase, run the BS's part of it, gather every live node's answer."""
+        assert self.sync is not None
+        self.seq += 1
+        phase = Phase(self.seq, t, kind, dict(shares or {}))
+        self.sync.publish(phase)
+        acks = {BS_ID: self._bs_phase(phase)}
+        waiting = {u.node for u in self.uavs.values() if u.live}
+        deadline = time.monotonic() + self.o.ack_timeout_s
+        while waiting:
+            ack = self.sync.recv_ack(min(1.0, max(0.0, deadline - time.monotonic())))
+            if ack is not None:
+                if ack.seq == self.seq and ack.node_id in waiting:
+                    waiting.discard(ack.node_id)
+                    acks[ack.node_id] = ack
+                continue
+            self._check_children(t)
+            waiting = {k for k in waiting if self.uavs[k].live}
+            if time.monotonic() >= deadline:
+                for node in sorted(waiting):
+                    log.error("uav%03d did not answer phase %d in time: stopped", node, self.seq)
+                    self._fail(node, t, "hung", kill_vehicle=True)
+                waiting.clear()
+        self._account(acks)
+        return acks
+
+    def _bs_phase(self, phase: Phase) -> Ack:
+        assert self.bs_mesh is not None
+        now = phase.t
+        position = self.params.bs_position
+        self.bs_driver.on_frames(now, self.bs_mesh.poll(now, position))
+        result = self.bs_driver.run_phase(phase)
+        for frame in result.frames:
+            self.bs_mesh.send(now, position, frame)
+        self.records.extend(self.bs_driver.records())
+        return Ack(BS_ID, phase.seq, result.control, result.backlog, result.busy, result.bursts_to)
+
+    def _account(self, acks: dict[int, Ack]) -> None:
+        for k, a in acks.items():
+            if a.busy or a.backlog:
+                self.busy.add(k)
+            else:
+                self.busy.discard(k)
+            for j in a.bursts_to:
+                self.busy.add(j)
+            if a.generated:
+                self.generated[k] = a.generated
+            if a.route:
+                self.routes_up.add(k)
+            elif a.generated or k in self.routes_up:
+                self.routes_up.discard(k)
+        self.busy = {k for k in self.busy if k == BS_ID or (k in self.uavs and self.uavs[k].live)}
+        assert self.sync is not None
+        for report in self.sync.reports():
+            self._take(report)
+
+    def _take(self, report: Report) -> None:
+        for t, node, kind, details in report.records:
+            self.records.append(Record(t, node, kind, details))
+        if report.final is not None and report.node_id in self.uavs:
+            self.uavs[report.node_id].report = report.final
+
+    # --- truth, failures --------------------------------------------------------------------
+
+    def _positions(self) -> np.ndarray[Any, np.dtype[np.float64]]:
+        assert self.monitor is not None
+        pos = np.zeros((self.n + 1, 2))
+        pos[0] = self.params.bs_position
+        heard = self.monitor.positions(list(range(1, self.n + 1)))
+        # Before its first report a vehicle is where the layout launched it.
+        pos[1:] = np.where(np.isnan(heard), self.world.launch, heard)
+        return pos
+
+    def _alive(self) -> np.ndarray[Any, np.dtype[np.bool_]]:
+        return np.asarray([self.uavs[k].live for k in range(1, self.n + 1)], dtype=np.bool_)
+
+    def _sample(self, t: float) -> None:
+        self.recorder.on_sample(t, self._positions()[1:], self._alive())
+
+    def _failures_due(self, t: float) -> None:
+        for node, when in self.world.failures.items():
+            uav = self.uavs.get(node)
+            if uav is not None and uav.live and when <= t + 1e-9:
+                self._fail(node, t, "failure", kill_vehicle=False)
+        self._check_children(t)
+
+    def _check_children(self, t: float) -> None:
+        for child in self.children.exited():
+            if child.name == "fw-sim":
+                raise SitlError(
+                    f"fw-sim exited at t = {t:.1f} s: {self.children.tail('fw-sim', 3)}"
+                )
+            node = self._node_of(child.name)
+            if node is not None and self.uavs[node].live:
+                log.error(
+                    "%s exited with status %s at t = %.1f s: counted as a UAV failure",
+                    child.name,
+                    child.returncode,
+                    t,
+                )
+                self._fail(node, t, "crash", kill_vehicle=True)
+
+    def _fail(self, node: int, t: float, reason: str, *, kill_vehicle: bool) -> None:
+        uav = self.uavs[node]
+        if not uav.live:
+            return
+        uav.live = False
+        uav.failed_at = t
+        uav.reason = reason
+        self.busy.discard(node)
+        self.records.append(Record(t, node, "uav_failed", {"reason": reason}))
+        self.counters[f"uav_{reason}"] = self.counters.get(f"uav_{reason}", 0) + 1
+        if kill_vehicle and self.monitor is not None:
+            # Its plane dies with it: nothing flies on without its companion computer.
+            self.monitor.set_param(node, "SIM_FAIL_TIME", max(t, 1e-3))
+        self.children.stop(f"uav{node:03d}", grace_s=5.0)
+
+    # --- the end ----------------------------------------------------------------------------
+
+    def _finish(self, partial: bool) -> EngineResult:
+        if self.sync is not None:
+            if self.seq > 0 and not partial:
+                # One last round, so that every burst sent is heard and acknowledged before
+                # the nodes settle their ledgers.
+                self._phase(PhaseKind.DELIVER, self.t)
+            bs_frames = self.bs_mesh.poll(self.t, self.params.bs_position) if self.bs_mesh else []
+            self.bs_driver.on_frames(self.t, bs_frames)
+            self.seq += 1
+            self.sync.publish(Phase(self.seq, self.t, PhaseKind.END))
+            self._collect_reports(10.0)
+        missing = [u.node for u in self.uavs.values() if u.report is None]
+        if missing:
+            self.counters["reports_missing"] = len(missing)
+            log.warning("no final report from %d agent(s): %s", len(missing), missing)
+        ledger = PacketLedger(self.window)
+        control: dict[str, int] = {}
+        counters: dict[str, int] = dict(self.counters)
+        bs_final = self.bs_driver.final_report(self.t)
+        for final in [bs_final, *(u.report for u in self.uavs.values() if u.report)]:
+            assert final is not None
+            ledger.merge(PacketLedger.from_dict(final["ledger"]))
+            for key, v in final.get("control_bytes", {}).items():
+                control[key] = control.get(key, 0) + int(v)
+            for key, v in final.get("counters", {}).items():
+                counters[key] = counters.get(key, 0) + int(v)
+        if self.sync is not None:
+            for key, v in self.sync.counters.items():
+                counters[f"sync_{key}"] = counters.get(f"sync_{key}", 0) + v
+        if self.monitor is not None:
+            for key, v in self.monitor.counters.items():
+                counters[f"monitor_{key}"] = counters.get(f"monitor_{key}", 0) + v
+        self.counters = counters
+        failures = {u.node: u.failed_at for u in self.uavs.values() if u.failed_at is not None}
+        self.records.sort(key=lambda r: (r.time_s, r.node_id))
+        routing = routing_metrics(
+            self.records,
+            ledger,
+            dict(sorted(control.items())),
+            self.window,
+            self.n + 1,
+            self.t,
+            failures={k: v for k, v in failures.items() if v is not None},
+        )
+        result = EngineResult(
+            self.o.seed,
+            self.recorder.result().with_scalars(routing.scalars),
+            self.records,
+            counters,
+            partial,
+            self.t,
+            {k: v for k, v in failures.items() if v is not None},
+            routing.flows,
+            None,
+            ledger,
+        )
+        if self.uavs:
+            more = {
+                "sitl": {
+                    "mode": "lockstep" if self.o.speedup is None else f"paced x{self.o.speedup}",
+                    "phases": self.seq,
+                    "failures": {
+                        str(u.node): {"t": u.failed_at, "reason": u.reason}
+                        for u in self.uavs.values()
+                        if u.failed_at is not None
+                    },
+                    "reports_missing": missing,
+                }
+            }
+            write_run(self.out, self.s, [result], partial, more)
+        return result
+
+    def _collect_reports(self, timeout_s: float) -> None:
+        assert self.sync is not None
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for report in self.sync.reports():
+                self._take(report)
+            # A crashed or hung agent sends nothing; a stopped one (failure) reported.
+            pending = [
+                u for u in self.uavs.values() if u.report is None and u.reason in (None, "failure")
+            ]
+            if not pending:
+                return
+            time.sleep(0.02)
+
+    def _status(self, t: float) -> None:
+        st = self.status
+        st.t = t
+        st.flows = len(self.generated)
+        st.flows_up = len(self.routes_up)
+        st.generated = sum(self.generated.values())
+        st.delivered = self.bs.radio.ledger.totals(window=False)["delivered"]
+        st.live = sum(u.live for u in self.uavs.values())
+        st.failed = self.n - st.live
+        st.pids = {
+            name: c.popen.pid for name, c in self.children.children.items() if c.returncode is None
+        }
+        assert self.on_progress is not None
+        self.on_progress(st)
+
+    def shutdown(self) -> None:
+        if self.fw_sock is not None and self.fw_addr is not None:
+            with contextlib.suppress(OSError):
+                self.fw_sock.sendto(b"STOP", self.fw_addr)
+        self.children.stop_all(grace_s=5.0)
+        for closer in (self.sync, self.bs_mesh, self.monitor):
+            if closer is not None:
+                try:
+                    closer.close()
+                except Exception as err:  # shutting down: log and go on
+                    log.debug("close failed: %s", err)
+        if self.fw_sock is not None:
+            self.fw_sock.close()
+        if self.router is not None:
+            close_session(self.router)
+            self.router = None
+        ready = self.sitl_dir / "fw_sim.ready.json"
+        ready.unlink(missing_ok=True)

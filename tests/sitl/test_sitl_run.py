@@ -1,0 +1,179 @@
+"""End-to-end SITL runs: real fw-sim and uav-agent subprocesses, real Zenoh and MAVLink on
+loopback, the ground station in this process (``gcs.sitl.run``)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zenoh
+from pymavlink import mavutil
+
+from gcs.sitl.run import LiveStatus, SitlOptions, SitlRun
+from uav_agent.adapters.mesh_envelope import Envelope
+from uav_agent.adapters.zenoh_mesh import close_session, zenoh_config
+from uav_agent.config import load_scenario
+
+pytestmark = pytest.mark.timeout(300)
+
+SCENARIO = "scenarios/sitl-small.yaml"
+
+
+def _scenario(duration: float, *extra: str) -> Any:
+    return load_scenario(
+        SCENARIO,
+        [f"run.duration_s={duration}", f"run.metrics_end_s={duration}", *extra],
+    )
+
+
+def _free_endpoint() -> str:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def _orphans(marker: str) -> list[int]:
+    """Processes whose command line mentions ``marker`` (the run's own folder)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if marker in cmdline:
+            found.append(int(entry.name))
+    return found
+
+
+def _last_fix_s(out: Path, sysid: int) -> float:
+    """Boot time of the last position in a UAV's telemetry log."""
+    log = mavutil.mavlink_connection(str(out / "tlogs" / f"uav{sysid:03d}.tlog"))
+    last = 0.0
+    while (msg := log.recv_match(type="GLOBAL_POSITION_INT")) is not None:
+        last = msg.time_boot_ms / 1000.0
+    log.close()
+    return last
+
+
+def _metrics(out: Path) -> dict[str, Any]:
+    data: dict[str, Any] = json.loads((out / "metrics.json").read_text())
+    return data
+
+
+def _events(out: Path) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+
+
+def test_five_uavs_find_a_target_route_data_to_the_bs_and_leave_no_orphan(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    result = SitlRun(_scenario(90.0), SitlOptions(out_dir=out, seed=1)).run()
+    assert not result.partial
+    assert result.sim_time_s == pytest.approx(90.0)
+    events = _events(out)
+    kinds = {e["kind"] for e in events}
+    assert "target_found" in kinds
+    assert "flow_started" in kinds
+    metrics = _metrics(out)
+    summary = metrics["summary"]
+    assert summary["flows"]["mean"] >= 1
+    assert summary["pdr"]["mean"] > 50.0  # data reached the BS over the mesh
+    assert summary["coverage"]["mean"] > 0
+    assert summary["route_length"]["mean"] >= 1
+    counters = metrics["extra"]["counters"]["1"]
+    assert counters["bursts_in"] > 0 and counters["acks_in"] > 0
+    assert metrics["extra"]["sitl"]["reports_missing"] == []
+    # One telemetry log per UAV, readable by pymavlink.
+    for k in range(1, 6):
+        log = mavutil.mavlink_connection(str(out / "tlogs" / f"uav{k:03d}.tlog"))
+        msg = log.recv_match(type="GLOBAL_POSITION_INT")
+        assert msg is not None and msg.get_srcSystem() == k
+        log.close()
+    assert _orphans(str(out)) == []
+
+
+def test_an_agent_killed_mid_run_is_a_failure_and_the_others_carry_on(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    killed: list[int] = []
+
+    def progress(st: LiveStatus) -> None:
+        if st.t >= 30.0 and not killed and "uav002" in st.pids:
+            killed.append(st.pids["uav002"])
+            os.kill(st.pids["uav002"], signal.SIGKILL)
+
+    result = SitlRun(_scenario(60.0), SitlOptions(out_dir=out, seed=1), progress).run()
+    assert killed
+    assert not result.partial
+    assert result.sim_time_s == pytest.approx(60.0)
+    failed = [e for e in _events(out) if e["kind"] == "uav_failed"]
+    assert [(e["node"], e["reason"]) for e in failed] == [(2, "crash")]
+    assert 30.0 <= failed[0]["t"] <= 35.0
+    sitl = _metrics(out)["extra"]["sitl"]
+    assert sitl["reports_missing"] == [2]
+    assert sitl["failures"]["2"]["reason"] == "crash"
+    # The others flew on to the end (each sent its final report) and so did their planes,
+    # while the killed agent's plane died with it.
+    assert _last_fix_s(out, 3) >= 59.0
+    assert _last_fix_s(out, 2) < 32.0
+    assert _orphans(str(out)) == []
+
+
+def test_malformed_and_out_of_range_mesh_frames_are_counted_and_dropped(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    endpoint = _free_endpoint()
+    sent: list[bool] = []
+    session: list[zenoh.Session] = []
+
+    def progress(st: LiveStatus) -> None:
+        if st.t >= 10.0 and not sent:
+            s = zenoh.open(zenoh_config("client", listen=[], connect=[endpoint]))
+            session.append(s)
+            s.put("swarm/mesh/node/3", b"\x00garbage")
+            far = Envelope.make(9, 3, (90000.0, 90000.0), st.t, 0, b"\x50\x01\x01\x00\x00")
+            s.put("swarm/mesh/node/3", far.encode())
+            s.put("swarm/sync/ack/3", b"{not json")
+            sent.append(True)
+
+    try:
+        result = SitlRun(
+            _scenario(30.0), SitlOptions(out_dir=out, seed=1, zenoh_endpoint=endpoint), progress
+        ).run()
+    finally:
+        for s in session:
+            close_session(s)
+    assert sent and not result.partial
+    counters = _metrics(out)["extra"]["counters"]["1"]
+    assert counters["mesh_envelopes_bad"] >= 1
+    assert counters["mesh_out_of_range"] >= 1
+    assert result.counters.get("sync_acks_bad", 0) >= 1
+    assert _orphans(str(out)) == []
+
+
+def test_a_signed_run_flies(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    key = bytes(range(32))
+    result = SitlRun(_scenario(20.0), SitlOptions(out_dir=out, seed=1, signing_key=key)).run()
+    assert not result.partial
+    counters = _metrics(out)["extra"]["counters"]["1"]
+    assert counters["process_telemetry"] >= 5 * 90  # every UAV heard its autopilot
+    assert _orphans(str(out)) == []
+
+
+def test_lockstep_runs_are_repeatable(tmp_path: Path) -> None:
+    summaries = []
+    events = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        SitlRun(_scenario(60.0), SitlOptions(out_dir=out, seed=3)).run()
+        summaries.append(_metrics(out)["summary"])
+        events.append((out / "events.jsonl").read_text())
+    assert summaries[0]["flows"]["mean"] >= 1  # data flowed: the data plane is covered too
+    assert summaries[0] == summaries[1]
+    assert events[0] == events[1]

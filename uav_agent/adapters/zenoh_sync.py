@@ -1,0 +1,154 @@
+"""The run-control channel of a lockstep SITL run over Zenoh (:mod:`uav_agent.sitl.protocol`).
+
+:class:`SyncClient` is a node's side (it waits for phases, answers acknowledgements, sends
+monitor reports); :class:`SyncServer` is the ground station's (it publishes phases and
+collects acknowledgements and reports). Both use an open session they do not own. The
+subscribers whose messages a node waits on (phases; acknowledgements at the ground station)
+hand each sample to a ``queue.SimpleQueue`` from a direct Zenoh callback: Zenoh's thread only
+enqueues (no Python thread per subscriber), and the waiting thread wakes at once, with a
+timeout, which a FIFO handler cannot give. The others use FIFO handlers.
+
+Ordering: a node publishes its radio frames of a phase, then its report, then its
+acknowledgement, all on one session; the router forwards each session's messages in order,
+so by the time the ground station holds every acknowledgement of phase ``s``, every frame of
+phase ``s`` is queued towards its receivers ahead of the command of phase ``s + 1``.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import time
+from collections import Counter
+from typing import TypeAlias
+
+import zenoh
+
+from uav_agent.sitl.protocol import (
+    DEFAULT_PREFIX,
+    Ack,
+    Phase,
+    Report,
+    SyncError,
+    ack_key,
+    monitor_key,
+    phase_key,
+)
+
+log = logging.getLogger(__name__)
+
+_Subscriber: TypeAlias = "zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]]"
+CAPACITY = 65536
+
+
+class _Inbox:
+    """A subscription whose samples are waited for with a timeout."""
+
+    def __init__(self, session: zenoh.Session, key: str) -> None:
+        self._queue: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+        put = self._queue.put
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            put(sample.payload.to_bytes())
+
+        self._sub = session.declare_subscriber(
+            key, zenoh.handlers.Callback(on_sample, indirect=False)
+        )
+
+    def get(self, timeout_s: float) -> bytes | None:
+        try:
+            return self._queue.get(timeout=max(0.0, timeout_s))
+        except queue.Empty:
+            return None
+
+    def undeclare(self) -> None:
+        _release(self._sub)
+
+
+def _release(entity: object) -> None:
+    undeclare = getattr(entity, "undeclare", None)
+    if undeclare is not None:
+        try:
+            undeclare()
+        except zenoh.ZError as err:  # the session may be closing already
+            log.debug("undeclare failed: %s", err)
+
+
+class SyncClient:
+    """A node's end: ``next_phase()`` blocks for the ground station's next command."""
+
+    def __init__(self, session: zenoh.Session, node_id: int, prefix: str = DEFAULT_PREFIX) -> None:
+        self.node_id = node_id
+        self.counters: Counter[str] = Counter()
+        self._session = session
+        self._phases = _Inbox(session, phase_key(prefix))
+        self._ack = session.declare_publisher(ack_key(prefix, node_id))
+        self._monitor = session.declare_publisher(monitor_key(prefix, node_id))
+
+    def next_phase(self, timeout_s: float) -> Phase | None:
+        """The next well-formed phase command, or None after ``timeout_s`` wall seconds."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            data = self._phases.get(deadline - time.monotonic())
+            if data is None:
+                return None
+            try:
+                return Phase.decode(data)
+            except SyncError as err:
+                self.counters["phases_bad"] += 1
+                log.warning("node %d: dropped a bad phase command: %s", self.node_id, err)
+
+    def ack(self, ack: Ack) -> None:
+        self._ack.put(ack.encode())
+
+    def report(self, report: Report) -> None:
+        self._monitor.put(report.encode())
+
+    def close(self) -> None:
+        for entity in (self._phases, self._ack, self._monitor):
+            _release(entity)
+
+
+class SyncServer:
+    """The ground station's end: publishes phases, gathers acknowledgements and reports."""
+
+    def __init__(self, session: zenoh.Session, prefix: str = DEFAULT_PREFIX) -> None:
+        self.counters: Counter[str] = Counter()
+        self._phase = session.declare_publisher(phase_key(prefix))
+        self._acks = _Inbox(session, ack_key(prefix, "*"))
+        self._reports: _Subscriber = session.declare_subscriber(
+            monitor_key(prefix, "*"), zenoh.handlers.FifoChannel(CAPACITY)
+        )
+
+    def publish(self, phase: Phase) -> None:
+        self._phase.put(phase.encode())
+
+    def recv_ack(self, timeout_s: float) -> Ack | None:
+        """The next well-formed acknowledgement, or None after ``timeout_s`` wall seconds."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            data = self._acks.get(deadline - time.monotonic())
+            if data is None:
+                return None
+            try:
+                return Ack.decode(data)
+            except SyncError as err:
+                self.counters["acks_bad"] += 1
+                log.warning("dropped a bad acknowledgement: %s", err)
+
+    def reports(self) -> list[Report]:
+        """Every report received so far (bad ones counted and dropped)."""
+        out: list[Report] = []
+        while True:
+            sample = self._reports.try_recv()
+            if sample is None:
+                return out
+            try:
+                out.append(Report.decode(sample.payload.to_bytes()))
+            except SyncError as err:
+                self.counters["reports_bad"] += 1
+                log.warning("dropped a bad monitor report: %s", err)
+
+    def close(self) -> None:
+        for entity in (self._phase, self._acks, self._reports):
+            _release(entity)
