@@ -48,6 +48,7 @@ from uav_agent.core.agent import UavAgent
 from uav_agent.core.io import Frame, Record, Telemetry
 from uav_agent.core.params import agent_params_from_scenario
 from uav_agent.core.sensor import TargetSensor
+from uav_agent.sitl.holdback import Holdback
 from uav_agent.sitl.node_driver import NodeDriver
 from uav_agent.sitl.protocol import Ack, Phase, PhaseKind, Report
 
@@ -109,6 +110,7 @@ class AgentProcess:
         self.driver = NodeDriver(self.agent, sensor=TargetSensor(grid.cell_m, cells))
         self._last_seq = 0
         self._fresh: Telemetry | None = None
+        self._holdback = Holdback()
 
     # --- the loop ---------------------------------------------------------------------------
 
@@ -207,8 +209,7 @@ class AgentProcess:
             if phase.kind is PhaseKind.END:
                 # The last DELIVER's acknowledgements are in: take them before the report.
                 latest = self.link.telemetry
-                if latest is not None:
-                    self.driver.on_frames(phase.t, self.mesh.poll(phase.t, latest.position))
+                self._hear(phase, latest.position if latest is not None else None)
                 self._final(sync, phase.t)
                 return True
             self._last_seq = phase.seq
@@ -228,10 +229,7 @@ class AgentProcess:
             self._fresh = None
         latest = self.link.telemetry
         position = latest.position if latest is not None else None
-        if position is not None:
-            frames = self.mesh.poll(now, position)
-            self.counters["frames_in"] += len(frames)
-            driver.on_frames(now, frames)
+        self._hear(phase, position)
         result = driver.run_phase(phase)
         for frame in result.frames:
             self._send(now, position, frame)
@@ -259,7 +257,19 @@ class AgentProcess:
             result.bursts_to,
             generated,
             bool(route),
+            self.mesh.frames_sent,
         )
+
+    def _hear(self, phase: Phase, position: tuple[float, float] | None) -> None:
+        """Feed the core what the phases before this one sent within range."""
+        due = self._holdback.release(phase.marks, self.mesh.receive())
+        if position is None:
+            self.counters["frames_deaf"] += len(due)  # no position yet: cannot gate
+            return
+        frames = self.mesh.gate(due, position)
+        self.mesh.update_position(position)
+        self.counters["frames_in"] += len(frames)
+        self.driver.on_frames(phase.t, frames)
 
     def _send(self, now: float, position: tuple[float, float] | None, frame: Frame) -> None:
         if position is None:

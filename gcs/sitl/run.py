@@ -56,6 +56,7 @@ from uav_agent.core.base_station import BaseStation
 from uav_agent.core.io import Record
 from uav_agent.core.params import agent_params_from_scenario
 from uav_agent.radio.ledger import PacketLedger
+from uav_agent.sitl.holdback import Holdback
 from uav_agent.sitl.node_driver import NodeDriver
 from uav_agent.sitl.protocol import Ack, Phase, PhaseKind, Report
 
@@ -204,6 +205,10 @@ class _Runner:
         self.records: list[Record] = []
         self.recorder = SwarmMetricsRecorder.from_scenario(s, options.seed)
         self.busy: set[int] = set()
+        self.sent: dict[int, int] = dict.fromkeys(range(self.n + 1), 0)
+        """Each node's frames sent so far, from its latest acknowledgement."""
+        self.published: dict[int, int] = {}
+        self.bs_holdback = Holdback()
         self.last_backlog: dict[int, int] = {}
         self.generated: dict[int, int] = {}
         self.routes_up: set[int] = set()
@@ -489,7 +494,7 @@ class _Runner:
         """Publish one phase, run the BS's part of it, gather every live node's answer."""
         assert self.sync is not None
         self.seq += 1
-        phase = Phase(self.seq, t, kind, dict(shares or {}))
+        phase = Phase(self.seq, t, kind, dict(shares or {}), self._new_marks())
         self.sync.publish(phase)
         acks = {BS_ID: self._bs_phase(phase)}
         waiting = {u.node for u in self.uavs.values() if u.live}
@@ -511,19 +516,39 @@ class _Runner:
         self._account(acks)
         return acks
 
+    def _new_marks(self) -> dict[int, int]:
+        """The watermarks that changed since the last phase (every node's in the first)."""
+        changed = {k: v for k, v in self.sent.items() if self.published.get(k) != v}
+        self.published.update(changed)
+        return changed
+
+    def _bs_hear(self, phase: Phase) -> None:
+        assert self.bs_mesh is not None
+        due = self.bs_holdback.release(phase.marks, self.bs_mesh.receive())
+        self.bs_driver.on_frames(phase.t, self.bs_mesh.gate(due, self.params.bs_position))
+
     def _bs_phase(self, phase: Phase) -> Ack:
         assert self.bs_mesh is not None
         now = phase.t
         position = self.params.bs_position
-        self.bs_driver.on_frames(now, self.bs_mesh.poll(now, position))
+        self._bs_hear(phase)
         result = self.bs_driver.run_phase(phase)
         for frame in result.frames:
             self.bs_mesh.send(now, position, frame)
         self.records.extend(self.bs_driver.records())
-        return Ack(BS_ID, phase.seq, result.control, result.backlog, result.busy, result.bursts_to)
+        return Ack(
+            BS_ID,
+            phase.seq,
+            result.control,
+            result.backlog,
+            result.busy,
+            result.bursts_to,
+            sent=self.bs_mesh.frames_sent,
+        )
 
     def _account(self, acks: dict[int, Ack]) -> None:
         for k, a in acks.items():
+            self.sent[k] = a.sent
             if a.busy or a.backlog:
                 self.busy.add(k)
             else:
@@ -610,10 +635,11 @@ class _Runner:
                 # One last round, so that every burst sent is heard and acknowledged before
                 # the nodes settle their ledgers.
                 self._phase(PhaseKind.DELIVER, self.t)
-            bs_frames = self.bs_mesh.poll(self.t, self.params.bs_position) if self.bs_mesh else []
-            self.bs_driver.on_frames(self.t, bs_frames)
             self.seq += 1
-            self.sync.publish(Phase(self.seq, self.t, PhaseKind.END))
+            end = Phase(self.seq, self.t, PhaseKind.END, marks=self._new_marks())
+            if self.bs_mesh is not None:
+                self._bs_hear(end)
+            self.sync.publish(end)
             self._collect_reports(10.0)
         missing = [u.node for u in self.uavs.values() if u.report is None]
         if missing:

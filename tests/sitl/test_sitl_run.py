@@ -171,7 +171,7 @@ def test_lockstep_runs_are_repeatable(tmp_path: Path) -> None:
     events = []
     for k in range(2):
         out = tmp_path / f"run{k}"
-        SitlRun(_scenario(60.0), SitlOptions(out_dir=out, seed=3)).run()
+        SitlRun(_scenario(60.0), SitlOptions(out_dir=out, seed=1)).run()
         summaries.append(_metrics(out)["summary"])
         events.append((out / "events.jsonl").read_text())
     assert summaries[0]["flows"]["mean"] >= 1  # data flowed: the data plane is covered too

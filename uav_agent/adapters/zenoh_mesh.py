@@ -51,6 +51,9 @@ whole session (every key stalls) until :meth:`ZenohMesh.poll` drains it."""
 
 MODES = ("peer", "client")
 _PEER_LISTEN = "tcp/127.0.0.1:0"
+_BLOCK = zenoh.CongestionControl.BLOCK
+"""A radio frame is never dropped by Zenoh for congestion (its default for puts): losses are
+the range gate's and the MAC's to decide, and a lockstep run must not depend on load."""
 _U32_MOD = 2**32
 
 
@@ -151,6 +154,7 @@ class ZenohMesh:
         self.capacity = capacity
         self.counters: Counter[str] = Counter()
         self._seq = 0
+        self._stash: list[Envelope] = []
         self._closed = False
         self._cell: MeshCell | None = None
         self._cell_subs: dict[MeshCell, _Subscriber] = {}
@@ -214,7 +218,9 @@ class ZenohMesh:
         for new in sorted(wanted - self._cell_subs.keys()):
             self._cell_subs[new] = self._subscribe(self.cell_key(new))
         for old in sorted(self._cell_subs.keys() - wanted):
-            self._undeclare(self._cell_subs.pop(old))
+            sub = self._cell_subs.pop(old)
+            self._stash.extend(self._drain(sub))  # what it still held is heard all the same
+            self._undeclare(sub)
         log.debug("node %d: cell %s -> %s", self.node_id, self._cell, cell)
         self._cell = cell
         self.counters["cell_changes"] += 1
@@ -232,7 +238,7 @@ class ZenohMesh:
             self._cell_publisher(cell_of(position, self.cell_m)).put(data)
             self.counters["sent_broadcast"] += 1
         else:
-            self._session.put(self.node_key(frame.dest), data)
+            self._session.put(self.node_key(frame.dest), data, congestion_control=_BLOCK)
             self.counters["sent_unicast"] += 1
 
     def poll(self, now: float, position: Vec2) -> list[tuple[int, bytes]]:
@@ -246,27 +252,55 @@ class ZenohMesh:
         is Zenoh's arrival order, and it keeps each sender's frames in sequence across
         subscriptions.
         """
+        frames = self.gate(self.receive(), position)
+        self.update_position(position)
+        return frames
+
+    def receive(self) -> list[Envelope]:
+        """Every well-formed frame for this node heard since the last call, in arrival order,
+        not yet range-gated (a lockstep driver gates them when it releases them)."""
         self._check_open()
-        heard: list[tuple[int, int, int, bytes]] = []
+        out, self._stash = self._stash, []
         subscribers = list(self._cell_subs.values())
         if self._node_sub is not None:
             subscribers.append(self._node_sub)
         for subscriber in subscribers:
-            for _ in range(self.capacity):
-                sample = subscriber.try_recv()
-                if sample is None:
-                    break
-                envelope = self._accept(sample, position)
-                if envelope is not None:
-                    heard.append(
-                        (envelope.send_time_us, envelope.sender, envelope.seq, envelope.payload)
-                    )
-        heard.sort(key=lambda item: item[:3])
-        self.counters["received"] += len(heard)
-        self.update_position(position)
-        return [(sender, payload) for _, sender, _, payload in heard]
+            out.extend(self._drain(subscriber))
+        return out
 
-    def _accept(self, sample: zenoh.Sample, position: Vec2) -> Envelope | None:
+    def gate(self, envelopes: list[Envelope], position: Vec2) -> list[tuple[int, bytes]]:
+        """The range gate: the frames sent from within ``radius_m`` of ``position``, as
+        ``(sender, payload)`` in send order (send time, sender id, frame seq)."""
+        heard: list[Envelope] = []
+        r = self.radius_m
+        for envelope in envelopes:
+            east, north = envelope.position
+            if math.hypot(east - position[0], north - position[1]) > r:
+                self.counters["out_of_range"] += 1
+            else:
+                heard.append(envelope)
+        heard.sort(key=lambda e: (e.send_time_us, e.sender, e.seq))
+        self.counters["received"] += len(heard)
+        return [(e.sender, e.payload) for e in heard]
+
+    @property
+    def frames_sent(self) -> int:
+        """Frames sent so far: every frame of this node with an envelope seq below it is out
+        (modulo 2**32)."""
+        return self._seq
+
+    def _drain(self, subscriber: _Subscriber) -> list[Envelope]:
+        out: list[Envelope] = []
+        for _ in range(self.capacity):
+            sample = subscriber.try_recv()
+            if sample is None:
+                break
+            envelope = self._accept(sample)
+            if envelope is not None:
+                out.append(envelope)
+        return out
+
+    def _accept(self, sample: zenoh.Sample) -> Envelope | None:
         try:
             envelope = decode(sample.payload.to_bytes())
         except EnvelopeError as err:
@@ -278,10 +312,6 @@ class ZenohMesh:
             return None
         if envelope.dest is not None and envelope.dest != self.node_id:
             self.counters["not_for_me"] += 1
-            return None
-        east, north = envelope.position
-        if math.hypot(east - position[0], north - position[1]) > self.radius_m:
-            self.counters["out_of_range"] += 1
             return None
         return envelope
 
@@ -295,7 +325,9 @@ class ZenohMesh:
             if self._pub is not None:
                 self._undeclare(self._pub)
                 self._pub = None
-            self._pub = self._session.declare_publisher(self.cell_key(cell))
+            self._pub = self._session.declare_publisher(
+                self.cell_key(cell), congestion_control=_BLOCK
+            )
             self._pub_cell = cell
         return self._pub
 

@@ -39,6 +39,7 @@ log = logging.getLogger(__name__)
 
 _Subscriber: TypeAlias = "zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]]"
 CAPACITY = 65536
+_BLOCK = zenoh.CongestionControl.BLOCK  # a lost phase or ack would stall or skew the run
 
 
 class _Inbox:
@@ -82,8 +83,10 @@ class SyncClient:
         self.counters: Counter[str] = Counter()
         self._session = session
         self._phases = _Inbox(session, phase_key(prefix))
-        self._ack = session.declare_publisher(ack_key(prefix, node_id))
-        self._monitor = session.declare_publisher(monitor_key(prefix, node_id))
+        self._ack = session.declare_publisher(ack_key(prefix, node_id), congestion_control=_BLOCK)
+        self._monitor = session.declare_publisher(
+            monitor_key(prefix, node_id), congestion_control=_BLOCK
+        )
 
     def next_phase(self, timeout_s: float) -> Phase | None:
         """The next well-formed phase command, or None after ``timeout_s`` wall seconds."""
@@ -114,7 +117,7 @@ class SyncServer:
 
     def __init__(self, session: zenoh.Session, prefix: str = DEFAULT_PREFIX) -> None:
         self.counters: Counter[str] = Counter()
-        self._phase = session.declare_publisher(phase_key(prefix))
+        self._phase = session.declare_publisher(phase_key(prefix), congestion_control=_BLOCK)
         self._acks = _Inbox(session, ack_key(prefix, "*"))
         self._reports: _Subscriber = session.declare_subscriber(
             monitor_key(prefix, "*"), zenoh.handlers.FifoChannel(CAPACITY)

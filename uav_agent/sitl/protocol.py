@@ -102,11 +102,18 @@ class Phase:
     kind: PhaseKind
     shares: dict[int, float] = field(default_factory=dict)
     """Data slots per node for this MAC frame (SERVE only); a node not named gets none."""
+    marks: dict[int, int] = field(default_factory=dict)
+    """Watermarks: node id -> how many frames it had sent when the phases before this one
+    ended (only the ones that changed; every node in the first phase). A receiver takes in
+    a frame of a named sender only once its envelope seq is below the sender's mark, so a
+    frame is heard in the phase after it was sent however fast its sender was."""
 
     def encode(self) -> bytes:
         obj: dict[str, Any] = {"v": VERSION, "seq": self.seq, "t": self.t, "kind": str(self.kind)}
         if self.shares:
             obj["shares"] = {str(k): v for k, v in sorted(self.shares.items())}
+        if self.marks:
+            obj["marks"] = {str(k): v for k, v in sorted(self.marks.items())}
         return _dumps(obj)
 
     @classmethod
@@ -125,7 +132,15 @@ class Phase:
             if not k.isdigit() or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
                 raise SyncError(f"{what}.shares[{k!r}]: expected node id -> slots >= 0")
             shares[int(k)] = float(v)
-        return cls(_int(obj, "seq", what), _float(obj, "t", what), kind, shares)
+        raw = obj.get("marks", {})
+        if not isinstance(raw, dict):
+            raise SyncError(f"{what}.marks: expected an object")
+        marks: dict[int, int] = {}
+        for k, v in raw.items():
+            if not k.isdigit() or not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise SyncError(f"{what}.marks[{k!r}]: expected node id -> frames >= 0")
+            marks[int(k)] = v
+        return cls(_int(obj, "seq", what), _float(obj, "t", what), kind, shares, marks)
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,6 +161,8 @@ class Ack:
     """Data packets its source generated so far (for the live PDR line)."""
     route: bool = False
     """Its flow has a route up."""
+    sent: int = 0
+    """Frames it has sent on the mesh so far (its next envelope seq): the next watermark."""
 
     def encode(self) -> bytes:
         obj: dict[str, Any] = {"v": VERSION, "id": self.node_id, "seq": self.seq}
@@ -153,6 +170,8 @@ class Ack:
             obj["gen"] = self.generated
         if self.route:
             obj["route"] = True
+        if self.sent:
+            obj["sent"] = self.sent
         if self.control:
             obj["control"] = self.control
         if self.backlog:
@@ -170,7 +189,7 @@ class Ack:
         to = obj.get("to", [])
         if not isinstance(to, list) or not all(isinstance(x, int) for x in to):
             raise SyncError(f"{what}.to: expected a list of node ids")
-        for name in ("control", "backlog", "gen"):
+        for name in ("control", "backlog", "gen", "sent"):
             obj.setdefault(name, 0)
         return cls(
             _int(obj, "id", what),
@@ -181,6 +200,7 @@ class Ack:
             tuple(to),
             _int(obj, "gen", what),
             bool(obj.get("route", False)),
+            _int(obj, "sent", what),
         )
 
 
