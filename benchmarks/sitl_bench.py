@@ -58,12 +58,14 @@ def run_case(uavs: int, duration: float, seed: int) -> None:
         ],
     )
     children: dict[int, tuple[float, int]] = {}
+    names: dict[int, str] = {}
 
     def progress(st: LiveStatus) -> None:
         # Sample every child near the end (and now and then): the last sample is what counts.
         if st.t >= duration - 0.5 or round(st.t * 5) % 250 == 0:
-            for pid in st.pids.values():
+            for name, pid in st.pids.items():
                 children[pid] = _proc(pid)
+                names[pid] = name
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.monotonic()
@@ -81,6 +83,15 @@ def run_case(uavs: int, duration: float, seed: int) -> None:
         f"({wall:.1f} wall s), {cpu:.0f} CPU s over {len(children) + 1} processes, "
         f"peak RSS {rss / 2**30:.2f} GiB; flows {s.get('flows', 0):.0f}, "
         f"PDR {s.get('pdr', float('nan')):.1f} %, coverage {s.get('coverage', 0):.1f} %"
+    )
+    fw = sum(c for pid, (c, _) in children.items() if names[pid] == "fw-sim")
+    agents = [c for pid, (c, _) in children.items() if names[pid].startswith("uav")]
+    agent_rss = max((r for pid, (_, r) in children.items() if names[pid] != "fw-sim"), default=0)
+    print(
+        f"  CPU s: ground station {own_cpu:.0f}, fw-sim {fw:.0f}, agents {sum(agents):.0f} "
+        f"({sum(agents) / max(1, len(agents)):.1f} each); "
+        f"RSS MiB: ground station {own_rss / 2**20:.0f}, "
+        f"agent {agent_rss / 2**20:.0f} (max); {result.counters.get('phases', 0)} phases"
     )
 
 

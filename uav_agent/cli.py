@@ -18,7 +18,7 @@ import zenoh
 
 from fw_sim.clock import ScaledClock
 from fw_sim.geo import GeoFrame
-from uav_agent.adapters.mavlink_link import MavlinkLink, MavlinkLinkError
+from uav_agent.adapters.mavlink_link import LEAN_SILENCE, MavlinkLink, MavlinkLinkError
 from uav_agent.adapters.zenoh_mesh import DEFAULT_ENDPOINT, ZenohMesh
 from uav_agent.adapters.zenoh_sync import SyncClient
 from uav_agent.config import Scenario, ScenarioError, load_scenario
@@ -87,6 +87,8 @@ class AgentConfig:
     """Follow the ground station's phases (``gcs run``) instead of a scaled wall clock."""
     phase_timeout_s: float = 60.0
     """Lockstep: wall seconds without a phase after which the ground station counts as gone."""
+    lean_streams: bool = False
+    """Turn off the autopilot's streams the agent does not read (LEAN_SILENCE)."""
 
 
 def _log_record(record: Record) -> None:
@@ -117,6 +119,7 @@ def run_agent(config: AgentConfig) -> int:
         clock=now,
         # In lockstep the core hears its autopilot every physics step, as in the engine.
         position_hz=1.0 / s.run.physics_dt_s if config.lockstep else None,
+        silence=LEAN_SILENCE if config.lean_streams else (),
     )
     try:
         mesh = ZenohMesh(config.sysid, config.zenoh_endpoint, radius, cell_m=max(1000.0, radius))
@@ -264,6 +267,13 @@ def build_parser() -> argparse.ArgumentParser:
         "in this mode",
     )
     p.add_argument(
+        "--lean-streams",
+        action="store_true",
+        help="turn off the autopilot's streams the agent does not read (ATTITUDE, VFR_HUD, "
+        "GPS_RAW_INT, ...): less parsing for many agents on one machine, but every other "
+        "ground station of that vehicle loses them too",
+    )
+    p.add_argument(
         "--phase-timeout",
         type=_positive,
         default=60.0,
@@ -303,6 +313,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         connect_timeout_s=args.connect_timeout,
         lockstep=args.lockstep,
         phase_timeout_s=args.phase_timeout,
+        lean_streams=args.lean_streams,
     )
     # A launcher stops its children with SIGTERM: shut down as cleanly as on Ctrl-C (the
     # finally blocks close the MAVLink link and the Zenoh session; a live subscriber would

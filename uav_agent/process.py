@@ -56,6 +56,8 @@ log = logging.getLogger(__name__)
 
 MESH_POLL_PERIOD_S = 0.05
 """Simulated seconds between two mesh polls at most (the mesh FIFOs must be drained)."""
+TELEMETRY_WAIT_S = 2.0
+"""Lockstep: wall seconds to wait for the autopilot's position of the current tick."""
 MAX_SLEEP_S = 0.05
 """Wall seconds ``run()`` sleeps at most before looking at the clock again."""
 
@@ -111,6 +113,8 @@ class AgentProcess:
         self._last_seq = 0
         self._fresh: Telemetry | None = None
         self._holdback = Holdback()
+        self._dt = scenario.run.physics_dt_s
+        self._stalled = False
 
     # --- the loop ---------------------------------------------------------------------------
 
@@ -213,14 +217,26 @@ class AgentProcess:
                 self._final(sync, phase.t)
                 return True
             self._last_seq = phase.seq
+            if not phase.takes_part(self.node_id):
+                self._holdback.note(phase.marks)
+                continue
             sync.ack(self.lockstep_phase(phase, sync))
 
     def lockstep_phase(self, phase: Phase, sync: SyncClient) -> Ack:
         """One phase: link, mesh in, the core, mesh out, commands, records."""
         now = phase.t
         driver = self.driver
+        # fw-sim has stepped to the tick holding this phase: its telemetry of that tick is
+        # on the way (sent before the ground station heard DONE). Wait for it, so that what
+        # the phase sees never depends on how fast a datagram was.
+        tick = math.ceil(now / self._dt - 1e-6) * self._dt
+        if not self._stalled and not self.link.await_position(tick, TELEMETRY_WAIT_S):
+            self._stalled = True  # a dead autopilot: stop waiting until it speaks again
+            self.counters["telemetry_late"] += 1
+            log.warning("node %d: no position of t = %.1f s from the autopilot", self.node_id, tick)
         fresh = self.link.poll(now)
         if fresh is not None:
+            self._stalled = False
             self._fresh = fresh
         if phase.kind is PhaseKind.STEP and self._fresh is not None:
             # The core hears its autopilot in STEP phases only, as the engine's agents do.
@@ -258,6 +274,8 @@ class AgentProcess:
             generated,
             bool(route),
             self.mesh.frames_sent,
+            result.control_to,
+            result.control_broadcast,
         )
 
     def _hear(self, phase: Phase, position: tuple[float, float] | None) -> None:

@@ -15,6 +15,11 @@ from typing import IO
 
 log = logging.getLogger(__name__)
 
+CHILD_ENV = {**os.environ, "MAVLINK20": "1"}
+"""Every child speaks MAVLink 2 only; with MAVLINK20 set, pymavlink's mavutil loads its
+MAVLink 2 dialect alone instead of the MAVLink 1 one beside it (about 18 MB less per
+process, which adds up over 50 agents)."""
+
 
 @dataclass(slots=True)
 class Child:
@@ -43,7 +48,7 @@ class Children:
         cmd = [sys.executable, "-m", "gcs.sitl.shim", str(os.getpid()), *argv]
         try:
             popen = subprocess.Popen(
-                cmd, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT
+                cmd, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT, env=CHILD_ENV
             )
         except BaseException:
             out.close()

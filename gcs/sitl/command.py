@@ -87,6 +87,12 @@ def add_run_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
         metavar="HEX",
         help="MAVLink 2 signing key (64 hex digits) for fw-sim and every agent",
     )
+    run.add_argument(
+        "--full-telemetry",
+        action="store_true",
+        help="keep every MAVLink stream of the vehicles (attitude, HUD...), e.g. to watch one "
+        "in MAVProxy or QGroundControl; by default the agents turn off what they do not read",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -119,6 +125,7 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
         zenoh_endpoint=args.zenoh,
         base_port=args.base_port,
         signing_key=key,
+        full_telemetry=args.full_telemetry,
     )
     bar = None
     if not args.quiet:

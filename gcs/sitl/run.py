@@ -48,6 +48,7 @@ from gcs.metrics.routing import routing_metrics
 from gcs.results.atomic import atomic_write_text
 from gcs.simulate import write_run
 from gcs.sitl.children import Children
+from gcs.sitl.monitor_thread import BackgroundMonitor
 from gcs.sitl.telemetry import TelemetryMonitor
 from uav_agent.adapters.zenoh_mesh import ZenohMesh, close_session, open_router
 from uav_agent.adapters.zenoh_sync import SyncServer
@@ -92,6 +93,9 @@ class SitlOptions:
     signing_key: bytes | None = None
     agent_log_level: str = "WARNING"
     tlogs: bool = True
+    full_telemetry: bool = False
+    """Keep every stream of fw-sim's vehicles (ATTITUDE, VFR_HUD...: for a ground station
+    watching live); by default the agents turn off what they do not read."""
 
 
 @dataclass(slots=True)
@@ -197,7 +201,7 @@ class _Runner:
         self.router: Any = None
         self.sync: SyncServer | None = None
         self.bs_mesh: ZenohMesh | None = None
-        self.monitor: TelemetryMonitor | None = None
+        self.monitor: BackgroundMonitor | None = None
         self.fw_sock: socket.socket | None = None
         self.fw_addr: tuple[str, int] | None = None
         self.uavs: dict[int, _Uav] = {}
@@ -207,7 +211,6 @@ class _Runner:
         self.busy: set[int] = set()
         self.sent: dict[int, int] = dict.fromkeys(range(self.n + 1), 0)
         """Each node's frames sent so far, from its latest acknowledgement."""
-        self.published: dict[int, int] = {}
         self.bs_holdback = Holdback()
         self.last_backlog: dict[int, int] = {}
         self.generated: dict[int, int] = {}
@@ -238,8 +241,8 @@ class _Runner:
             position=self.params.bs_position,
         )
         sysids = list(range(1, self.n + 1))
-        self.monitor = TelemetryMonitor(
-            self.geo, sysids, tlog_dir=tlog_dir, unix_time_at_start=time.time()
+        self.monitor = BackgroundMonitor(
+            TelemetryMonitor(self.geo, sysids, tlog_dir=tlog_dir, unix_time_at_start=time.time())
         )
         base = o.base_port if o.base_port is not None else _free_udp_block(self.n)
         ready = self.sitl_dir / "fw_sim.ready.json"
@@ -307,6 +310,8 @@ class _Runner:
             ]
             if o.signing_key is not None:
                 argv += ["--signing-key", o.signing_key.hex()]
+            if not o.full_telemetry:
+                argv.append("--lean-streams")
             self.children.start(f"uav{node:03d}", argv, self.sitl_dir / f"uav{node:03d}.log")
         self._wait_agents(o.connect_timeout_s)
 
@@ -427,7 +432,7 @@ class _Runner:
                 if lag > 0:
                     time.sleep(lag)
             self._step_sim(t)
-            self.monitor.poll(t)
+            self.monitor.set_now(t)
             self._failures_due(t)
             last = math.floor(t / mac_s + 1e-9)
             for f in range(mac_done + 1, last + 1):
@@ -478,26 +483,55 @@ class _Runner:
                 self.params.radio,
             )
             shares = {k: float(v) for k, v in zip(nodes, got.tolist(), strict=True) if v > 0}
-        self._rounds(PhaseKind.SERVE, tf, shares)
+        if shares:
+            self._rounds(PhaseKind.SERVE, tf, shares)
 
     def _rounds(self, kind: PhaseKind, t: float, shares: dict[int, float] | None = None) -> None:
         acks = self._phase(kind, t, shares)
         for _ in range(MAX_ROUNDS):
             if not any(a.control for a in acks.values()):
                 return
-            acks = self._phase(PhaseKind.DELIVER, t)
+            acks = self._phase(PhaseKind.DELIVER, t, nodes=self._hearers(acks))
         log.error("control frames still echoing after %d rounds at t = %.3f", MAX_ROUNDS, t)
 
+    def _hearers(self, acks: dict[int, Ack]) -> tuple[int, ...]:
+        """Who can have heard the control frames of a phase: the unicasts' destinations and
+        every node within R of a node that broadcast one (true positions, with a metre to
+        spare). Only they take part in the next DELIVER round; the others would hear
+        nothing in it (what they heard earlier waits, held, for their next phase)."""
+        nodes = {d for a in acks.values() for d in a.control_to}
+        senders = [k for k, a in acks.items() if a.control_broadcast]
+        if senders:
+            pos = self._positions()
+            live = np.asarray([BS_ID, *(u.node for u in self.uavs.values() if u.live)])
+            r = self.params.radio_range_m + 1.0
+            for k in senders:
+                d = pos[live] - pos[k]
+                nodes.update(live[(d * d).sum(axis=1) <= r * r].tolist())
+        return tuple(sorted(nodes))
+
     def _phase(
-        self, kind: PhaseKind, t: float, shares: dict[int, float] | None = None
+        self,
+        kind: PhaseKind,
+        t: float,
+        shares: dict[int, float] | None = None,
+        nodes: tuple[int, ...] | None = None,
     ) -> dict[int, Ack]:
         """Publish one phase, run the BS's part of it, gather every live node's answer."""
         assert self.sync is not None
         self.seq += 1
-        phase = Phase(self.seq, t, kind, dict(shares or {}), self._new_marks())
+        if kind is PhaseKind.DATA:
+            nodes = tuple(sorted(self.busy))
+        elif kind is PhaseKind.SERVE:
+            nodes = tuple(sorted(k for k, v in (shares or {}).items() if v > 0))
+        phase = Phase(self.seq, t, kind, dict(shares or {}), self._marks(), nodes)
         self.sync.publish(phase)
-        acks = {BS_ID: self._bs_phase(phase)}
-        waiting = {u.node for u in self.uavs.values() if u.live}
+        acks: dict[int, Ack] = {}
+        if phase.takes_part(BS_ID):
+            acks[BS_ID] = self._bs_phase(phase)
+        else:
+            self.bs_holdback.note(phase.marks)
+        waiting = {u.node for u in self.uavs.values() if u.live and phase.takes_part(u.node)}
         deadline = time.monotonic() + self.o.ack_timeout_s
         while waiting:
             ack = self.sync.recv_ack(min(1.0, max(0.0, deadline - time.monotonic())))
@@ -516,11 +550,9 @@ class _Runner:
         self._account(acks)
         return acks
 
-    def _new_marks(self) -> dict[int, int]:
-        """The watermarks that changed since the last phase (every node's in the first)."""
-        changed = {k: v for k, v in self.sent.items() if self.published.get(k) != v}
-        self.published.update(changed)
-        return changed
+    def _marks(self) -> dict[int, int]:
+        """Every node's watermark: a node skipped by some phases still knows them all."""
+        return dict(self.sent)
 
     def _bs_hear(self, phase: Phase) -> None:
         assert self.bs_mesh is not None
@@ -544,17 +576,22 @@ class _Runner:
             result.busy,
             result.bursts_to,
             sent=self.bs_mesh.frames_sent,
+            control_to=result.control_to,
+            control_broadcast=result.control_broadcast,
         )
 
     def _account(self, acks: dict[int, Ack]) -> None:
-        for k, a in acks.items():
+        # In node order, and the receivers of bursts after every node's own word, so that
+        # the next phase's participants never depend on the order the answers came in.
+        for k, a in sorted(acks.items()):
             self.sent[k] = a.sent
             if a.busy or a.backlog:
                 self.busy.add(k)
             else:
                 self.busy.discard(k)
-            for j in a.bursts_to:
-                self.busy.add(j)
+        for _, a in sorted(acks.items()):
+            self.busy.update(a.bursts_to)
+        for k, a in sorted(acks.items()):
             if a.generated:
                 self.generated[k] = a.generated
             if a.route:
@@ -578,7 +615,7 @@ class _Runner:
         assert self.monitor is not None
         pos = np.zeros((self.n + 1, 2))
         pos[0] = self.params.bs_position
-        heard = self.monitor.positions(list(range(1, self.n + 1)))
+        heard = self.monitor.positions_at(self.t, list(range(1, self.n + 1)))
         # Before its first report a vehicle is where the layout launched it.
         pos[1:] = np.where(np.isnan(heard), self.world.launch, heard)
         return pos
@@ -636,7 +673,7 @@ class _Runner:
                 # the nodes settle their ledgers.
                 self._phase(PhaseKind.DELIVER, self.t)
             self.seq += 1
-            end = Phase(self.seq, self.t, PhaseKind.END, marks=self._new_marks())
+            end = Phase(self.seq, self.t, PhaseKind.END, marks=self._marks())
             if self.bs_mesh is not None:
                 self._bs_hear(end)
             self.sync.publish(end)
@@ -648,6 +685,7 @@ class _Runner:
         ledger = PacketLedger(self.window)
         control: dict[str, int] = {}
         counters: dict[str, int] = dict(self.counters)
+        counters["phases"] = self.seq
         bs_final = self.bs_driver.final_report(self.t)
         for final in [bs_final, *(u.report for u in self.uavs.values() if u.report)]:
             assert final is not None

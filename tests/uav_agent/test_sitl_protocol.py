@@ -12,19 +12,50 @@ from uav_agent.sitl.clock import LockstepClock
 from uav_agent.sitl.protocol import Ack, Phase, PhaseKind, Report, SyncError
 
 
+PINNED_PHASE = bytes.fromhex(
+    "5350"  # magic "SP"
+    "01"
+    "01"  # version 1, kind serve
+    "00000007"  # seq 7
+    "3ff8000000000000"  # t 1.5
+    "0002"
+    "0002"
+    "0002"  # 2 shares, 2 marks, 2 nodes
+    "0001"
+    "40800000"
+    "0003"
+    "41480000"  # shares: 1 -> 4.0, 3 -> 12.5
+    "0000"
+    "0000000a"
+    "0003"
+    "00000002"  # marks: 0 -> 10, 3 -> 2
+    "0001"
+    "0003"  # nodes 1, 3
+)
+
+
 def test_phase_round_trip_and_pinned_bytes() -> None:
-    p = Phase(7, 1.5, PhaseKind.SERVE, {3: 12.5, 1: 4.0})
-    data = p.encode()
-    assert data == b'{"v":1,"seq":7,"t":1.5,"kind":"serve","shares":{"1":4.0,"3":12.5}}'
-    assert Phase.decode(data) == p
+    p = Phase(7, 1.5, PhaseKind.SERVE, {3: 12.5, 1: 4.0}, {0: 10, 3: 2}, (1, 3))
+    assert p.encode() == PINNED_PHASE
+    assert Phase.decode(PINNED_PHASE) == p
+    every = Phase(8, 2.0, PhaseKind.STEP, marks={1: 5})
+    assert Phase.decode(every.encode()) == every
+    assert every.takes_part(42) and not p.takes_part(2)
+
+
+def test_the_docs_pin_the_same_phase_bytes() -> None:
+    from pathlib import Path
+
+    text = Path("docs/sitl.md").read_text()
+    assert PINNED_PHASE.hex() in text.replace(" ", "")
 
 
 def test_ack_round_trip_and_pinned_bytes() -> None:
-    a = Ack(4, 9, control=2, backlog=30, busy=True, bursts_to=(2, 0), generated=100, route=True)
+    a = Ack(4, 9, 2, 30, True, (2, 0), 100, True, 55, (7,), True)
     data = a.encode()
     assert data == (
-        b'{"v":1,"id":4,"seq":9,"gen":100,"route":true,"control":2,"backlog":30,'
-        b'"busy":true,"to":[2,0]}'
+        b'{"v":1,"id":4,"seq":9,"gen":100,"route":true,"sent":55,"cto":[7],"cb":true,'
+        b'"control":2,"backlog":30,"busy":true,"to":[2,0]}'
     )
     assert Ack.decode(data) == a
     assert Ack.decode(Ack(1, 2).encode()) == Ack(1, 2)
@@ -38,13 +69,16 @@ def test_report_round_trip() -> None:
 @pytest.mark.parametrize(
     ("data", "field"),
     [
-        (b"not json", "Phase: not JSON"),
-        (b"[1]", "Phase: expected a JSON object"),
-        (b'{"v":2,"seq":1,"t":0,"kind":"step"}', "Phase.v"),
-        (b'{"v":1,"seq":1,"t":0,"kind":"fly"}', "Phase.kind"),
-        (b'{"v":1,"seq":"x","t":0,"kind":"step"}', "Phase.seq"),
-        (b'{"v":1,"seq":1,"t":NaN,"kind":"step"}', "Phase.t"),
-        (b'{"v":1,"seq":1,"t":0,"kind":"serve","shares":{"a":1}}', "Phase.shares"),
+        (b"", "Phase: 0 bytes"),
+        (b"XX" + PINNED_PHASE[2:], "Phase.magic"),
+        (PINNED_PHASE[:2] + b"\x02" + PINNED_PHASE[3:], "Phase.version"),
+        (PINNED_PHASE[:3] + b"\x09" + PINNED_PHASE[4:], "Phase.kind"),
+        (PINNED_PHASE[:8] + bytes.fromhex("7ff8000000000000") + PINNED_PHASE[16:], "Phase.t"),
+        (PINNED_PHASE[:-1], "Phase: 49 bytes"),
+        (
+            PINNED_PHASE[:18] + bytes.fromhex("0001") + PINNED_PHASE[20:],
+            "Phase: 50 bytes, the counts say 44",
+        ),
     ],
 )
 def test_bad_phases_name_the_field(data: bytes, field: str) -> None:

@@ -123,6 +123,18 @@ def _with_position_rate(hz: float) -> tuple[StreamRequest, ...]:
     )
 
 
+LEAN_SILENCE: tuple[int, ...] = (
+    int(M.MAVLINK_MSG_ID_ATTITUDE),
+    int(M.MAVLINK_MSG_ID_VFR_HUD),
+    int(M.MAVLINK_MSG_ID_GPS_RAW_INT),
+    int(M.MAVLINK_MSG_ID_SYSTEM_TIME),
+    int(M.MAVLINK_MSG_ID_MISSION_CURRENT),
+    int(M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT),
+    int(M.MAVLINK_MSG_ID_BATTERY_STATUS),
+)
+"""Streamed messages an agent never reads (it needs position, SYS_STATUS and HEARTBEAT)."""
+
+
 Slot = Literal["guided", "mode", "arm", "interval"]
 Done = Callable[[int, float], None]
 """Completion callback: (MAV_RESULT or MAV_MISSION_RESULT, or _NO_ANSWER; now)."""
@@ -167,6 +179,7 @@ class MavlinkLink:
         link_timeout_s: float = DEFAULT_LINK_TIMEOUT_S,
         reassert_guided: bool = True,
         position_hz: float | None = None,
+        silence: tuple[int, ...] = (),
     ) -> None:
         if signing_key is not None and len(signing_key) != 32:
             raise ValueError(f"signing key must be 32 bytes, got {len(signing_key)}")
@@ -181,6 +194,9 @@ class MavlinkLink:
         self.reassert_guided = reassert_guided
         # A lockstep run steps every physics tick: it wants a position every tick.
         self.streams = STREAMS if position_hz is None else _with_position_rate(position_hz)
+        # Messages the agent does not read, turned off (interval -1) to save both ends the
+        # parsing: LEAN_SILENCE for a swarm of agents on one machine.
+        self.streams += tuple(StreamRequest(m, 0.0, False, None) for m in silence)
         self.counters: Counter[str] = Counter()
         self._clock = clock
         self._conn: Any = mavutil.mavlink_connection(
@@ -210,6 +226,7 @@ class MavlinkLink:
         self._battery = math.nan
         self._fresh = False
         self._last_position_at: float | None = None
+        self._position_boot_s = -math.inf
         # Timers and commands.
         self._next_heartbeat = -math.inf
         self._pending: dict[Slot, _Pending] = {}
@@ -246,6 +263,24 @@ class MavlinkLink:
         if self._position is None:
             return None
         return Telemetry(self._position, self._velocity, self._altitude, self._battery)
+
+    @property
+    def position_boot_s(self) -> float:
+        """The autopilot's own time (GLOBAL_POSITION_INT.time_boot_ms) of the latest position;
+        -inf before the first. fw-sim boots at run time 0, so in lockstep it is run time."""
+        return self._position_boot_s
+
+    def await_position(self, boot_s: float, timeout_s: float) -> bool:
+        """Read until a position stamped ``boot_s`` or later has come, or ``timeout_s`` wall
+        seconds have passed; True if it came. (A lockstep driver knows the step was taken.)"""
+        deadline = time.monotonic() + timeout_s
+        while self._position_boot_s < boot_s - 1e-6:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            self._conn.select(min(left, 0.05))
+            self._service(self._clock())
+        return True
 
     def pending(self) -> list[str]:
         """Labels of the commands still waiting for their acknowledgement."""
@@ -411,6 +446,7 @@ class MavlinkLink:
             self._altitude = float(msg.relative_alt) / 1000.0
             self._fresh = True
             self._last_position_at = now
+            self._position_boot_s = int(msg.time_boot_ms) / 1000.0
             self.counters["positions"] += 1
         elif kind in ("SYS_STATUS", "BATTERY_STATUS"):
             remaining = int(msg.battery_remaining)
@@ -641,7 +677,7 @@ class MavlinkLink:
                 return
             self._next_interval(t)
 
-        interval_us = 1e6 / req.hz
+        interval_us = -1.0 if req.hz == 0 else 1e6 / req.hz
         self._submit(
             "interval",
             _Pending(

@@ -43,18 +43,19 @@ _BLOCK = zenoh.CongestionControl.BLOCK  # a lost phase or ack would stall or ske
 
 
 class _Inbox:
-    """A subscription whose samples are waited for with a timeout."""
+    """Subscriptions whose samples are waited for with a timeout, in arrival order."""
 
-    def __init__(self, session: zenoh.Session, key: str) -> None:
+    def __init__(self, session: zenoh.Session, *keys: str) -> None:
         self._queue: queue.SimpleQueue[bytes] = queue.SimpleQueue()
         put = self._queue.put
 
         def on_sample(sample: zenoh.Sample) -> None:
             put(sample.payload.to_bytes())
 
-        self._sub = session.declare_subscriber(
-            key, zenoh.handlers.Callback(on_sample, indirect=False)
-        )
+        self._subs = [
+            session.declare_subscriber(key, zenoh.handlers.Callback(on_sample, indirect=False))
+            for key in keys
+        ]
 
     def get(self, timeout_s: float) -> bytes | None:
         try:
@@ -63,7 +64,8 @@ class _Inbox:
             return None
 
     def undeclare(self) -> None:
-        _release(self._sub)
+        for sub in self._subs:
+            _release(sub)
 
 
 def _release(entity: object) -> None:
@@ -82,7 +84,8 @@ class SyncClient:
         self.node_id = node_id
         self.counters: Counter[str] = Counter()
         self._session = session
-        self._phases = _Inbox(session, phase_key(prefix))
+        # Both from the ground station's one session: the router keeps their order.
+        self._phases = _Inbox(session, phase_key(prefix), phase_key(prefix, node_id))
         self._ack = session.declare_publisher(ack_key(prefix, node_id), congestion_control=_BLOCK)
         self._monitor = session.declare_publisher(
             monitor_key(prefix, node_id), congestion_control=_BLOCK
@@ -117,6 +120,8 @@ class SyncServer:
 
     def __init__(self, session: zenoh.Session, prefix: str = DEFAULT_PREFIX) -> None:
         self.counters: Counter[str] = Counter()
+        self._session = session
+        self._prefix = prefix
         self._phase = session.declare_publisher(phase_key(prefix), congestion_control=_BLOCK)
         self._acks = _Inbox(session, ack_key(prefix, "*"))
         self._reports: _Subscriber = session.declare_subscriber(
@@ -124,7 +129,13 @@ class SyncServer:
         )
 
     def publish(self, phase: Phase) -> None:
-        self._phase.put(phase.encode())
+        """To every node, or to each node that takes part (the others never wake for it)."""
+        data = phase.encode()
+        if phase.nodes is None:
+            self._phase.put(data)
+            return
+        for node in phase.nodes:
+            self._session.put(phase_key(self._prefix, node), data, congestion_control=_BLOCK)
 
     def recv_ack(self, timeout_s: float) -> Ack | None:
         """The next well-formed acknowledgement, or None after ``timeout_s`` wall seconds."""

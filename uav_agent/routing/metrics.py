@@ -23,8 +23,10 @@ import itertools
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import networkx as nx
+if TYPE_CHECKING:
+    import networkx as nx
 
 Vec2 = tuple[float, float]
 """A 2-D vector ``(x, y)``: a position in metres or a velocity in m/s."""
@@ -275,6 +277,8 @@ def pipe_routes(
         ValueError: ``source == dest``, ``hc_slack < 0`` or ``limit < 1``.
         networkx.NodeNotFound: ``source`` or ``dest`` is not in the graph.
     """
+    import networkx as nx  # lazily: most agents never build a pipe
+
     if source == dest or hc_slack < 0 or (limit is not None and limit < 1):
         raise ValueError(
             f"pipe_routes: need source != dest, hc_slack >= 0 ({hc_slack}), limit >= 1 ({limit})"

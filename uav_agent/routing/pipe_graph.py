@@ -34,8 +34,10 @@ import itertools
 import math
 from collections.abc import Collection, Iterable
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
-import networkx as nx
+if TYPE_CHECKING:
+    import networkx as nx
 
 from uav_agent.mesh.routing_packets import NotifySource, PipeLink, PipeNode
 from uav_agent.routing.metrics import (
@@ -151,6 +153,8 @@ class PipeSnapshot:
         With ``cost``, pruned to what eqs. 2 and 3 admit (``llt > TTL``, ``en > En_th +
         delta_e``). Links to nodes without a state (truncated away) are left out.
         """
+        import networkx as nx  # lazily: most agents never build a pipe
+
         g = nx.Graph()
         for n, (en, il) in sorted(self.nodes.items()):
             if n in without_nodes or (cost is not None and en <= cost.en_min_pct):
@@ -207,6 +211,8 @@ def best_route(
 
 def shortest_hops(graph: nx.Graph, source: int, dest: int) -> int | None:
     """BFS hop distance in ``graph``, or None when not joined."""
+    import networkx as nx  # lazily: most agents never build a pipe
+
     if source not in graph or dest not in graph:
         return None
     try:

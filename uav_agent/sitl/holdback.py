@@ -19,6 +19,10 @@ class Holdback:
         self._marks: dict[int, int] = {}
         self._held: list[Envelope] = []
 
+    def note(self, marks: Mapping[int, int]) -> None:
+        """Take a phase's watermarks without releasing anything (a phase this node skips)."""
+        self._marks.update(marks)
+
     def release(self, marks: Mapping[int, int], arrived: list[Envelope]) -> list[Envelope]:
         """Take the phase's watermarks and the newly arrived frames; the frames due now,
         in arrival order (what stays held waits for a later phase)."""

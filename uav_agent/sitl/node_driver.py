@@ -52,6 +52,8 @@ class PhaseResult:
     backlog: int = 0
     busy: bool = False
     bursts_to: tuple[int, ...] = ()
+    control_to: tuple[int, ...] = ()
+    control_broadcast: bool = False
 
 
 class NodeDriver:
@@ -151,6 +153,10 @@ class NodeDriver:
             ptype = data[2] if len(data) > HEADER_SIZE else -1
             if ptype != PacketType.HELLO:
                 out.control += 1
+                if frame.dest is None:
+                    out.control_broadcast = True
+                elif frame.dest not in out.control_to:
+                    out.control_to += (frame.dest,)
             if in_window:
                 name = _TYPE_NAMES.get(ptype, "unknown")
                 self.control_bytes[name] = self.control_bytes.get(name, 0) + len(data)

@@ -3,11 +3,14 @@ acknowledgements and their monitor reports, over Zenoh.
 
 These are not radio frames (those are mesh packets in envelopes, range-gated): they travel
 outside the range gate, between each node and the ground station, like the wired back channel
-of a test range. They are JSON objects (version ``v`` = 1), small and few per phase; the
-schema is in ``docs/sitl.md``. Keys, under the run's prefix ``P`` (default ``swarm``):
+of a test range. The phase command is binary (every node decodes every phase); the
+acknowledgements and reports are JSON objects (version ``v`` = 1). The layouts are in
+``docs/sitl.md``. Keys, under the run's prefix ``P`` (default ``swarm``):
 
 ``P/sync/phase``
-    the ground station's command: one phase of the run clock (every agent subscribes).
+    the ground station's command of a phase every node takes part in (STEP, END).
+``P/sync/phase/{id}``
+    a phase only some nodes take part in (DATA, SERVE, DELIVER): sent to each of them.
 ``P/sync/ack/{id}``
     a node's acknowledgement of a phase: what it sent, its backlog, its data work.
 ``P/monitor/{id}``
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
@@ -51,8 +55,9 @@ class PhaseKind(StrEnum):
     """The run is over: send the final report and exit."""
 
 
-def phase_key(prefix: str) -> str:
-    return f"{prefix}/sync/phase"
+def phase_key(prefix: str, node_id: int | None = None) -> str:
+    base = f"{prefix}/sync/phase"
+    return base if node_id is None else f"{base}/{node_id}"
 
 
 def ack_key(prefix: str, node_id: int | str) -> str:
@@ -93,9 +98,33 @@ def _dumps(obj: dict[str, Any]) -> bytes:
     return json.dumps(obj, separators=(",", ":")).encode()
 
 
+_KINDS = tuple(PhaseKind)
+_PHASE_HEAD = struct.Struct(">2sBBIdHHH")
+_SHARE = struct.Struct(">Hf")
+_MARK = struct.Struct(">HI")
+_NODE = struct.Struct(">H")
+PHASE_MAGIC = b"SP"
+ALL_NODES = 0xFFFF
+"""``n_nodes`` on the wire when every node takes part."""
+
+
 @dataclass(frozen=True, slots=True)
 class Phase:
-    """One phase of the run clock. ``seq`` counts phases from 1; ``t`` is the run time."""
+    """One phase of the run clock. ``seq`` counts phases from 1; ``t`` is the run time.
+
+    Every node decodes every phase it takes part in, so this one message is binary
+    (big-endian; ``docs/sitl.md`` has the table and a pinned vector)::
+
+        off size field      encoding
+          0    2 magic      "SP"
+          2    1 version    1
+          3    1 kind       0 data, 1 serve, 2 step, 3 deliver, 4 end
+          4    4 seq        u32
+          8    8 t          f64, seconds
+         16    2 n_shares   u16, then n_shares x (u16 node, f32 slots)
+         18    2 n_marks    u16, then n_marks x (u16 node, u32 frames)
+         20    2 n_nodes    u16 (0xFFFF: every node), then n_nodes x u16 node
+    """
 
     seq: int
     t: float
@@ -104,43 +133,66 @@ class Phase:
     """Data slots per node for this MAC frame (SERVE only); a node not named gets none."""
     marks: dict[int, int] = field(default_factory=dict)
     """Watermarks: node id -> how many frames it had sent when the phases before this one
-    ended (only the ones that changed; every node in the first phase). A receiver takes in
-    a frame of a named sender only once its envelope seq is below the sender's mark, so a
-    frame is heard in the phase after it was sent however fast its sender was."""
+    ended (every node of the run). A receiver takes in a frame of a named sender only once
+    its envelope seq is below the sender's mark, so a frame is heard in the phase after it
+    was sent however fast its sender was."""
+    nodes: tuple[int, ...] | None = None
+    """The nodes that take part (None: every node). A MAC phase concerns only the nodes
+    with data work, a DELIVER round only the nodes that can have heard the last one; the
+    others are not sent it."""
+
+    def takes_part(self, node_id: int) -> bool:
+        return self.nodes is None or node_id in self.nodes
 
     def encode(self) -> bytes:
-        obj: dict[str, Any] = {"v": VERSION, "seq": self.seq, "t": self.t, "kind": str(self.kind)}
-        if self.shares:
-            obj["shares"] = {str(k): v for k, v in sorted(self.shares.items())}
-        if self.marks:
-            obj["marks"] = {str(k): v for k, v in sorted(self.marks.items())}
-        return _dumps(obj)
+        nodes = self.nodes
+        parts = [
+            _PHASE_HEAD.pack(
+                PHASE_MAGIC,
+                VERSION,
+                _KINDS.index(self.kind),
+                self.seq,
+                self.t,
+                len(self.shares),
+                len(self.marks),
+                ALL_NODES if nodes is None else len(nodes),
+            )
+        ]
+        parts += [_SHARE.pack(k, v) for k, v in sorted(self.shares.items())]
+        parts += [_MARK.pack(k, v) for k, v in sorted(self.marks.items())]
+        if nodes is not None:
+            parts += [_NODE.pack(k) for k in nodes]
+        return b"".join(parts)
 
     @classmethod
     def decode(cls, data: bytes) -> Phase:
         what = "Phase"
-        obj = _load(data, what)
-        try:
-            kind = PhaseKind(str(obj.get("kind")))
-        except ValueError:
-            raise SyncError(f"{what}.kind: unknown phase {obj.get('kind')!r}") from None
-        raw = obj.get("shares", {})
-        if not isinstance(raw, dict):
-            raise SyncError(f"{what}.shares: expected an object")
-        shares: dict[int, float] = {}
-        for k, v in raw.items():
-            if not k.isdigit() or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
-                raise SyncError(f"{what}.shares[{k!r}]: expected node id -> slots >= 0")
-            shares[int(k)] = float(v)
-        raw = obj.get("marks", {})
-        if not isinstance(raw, dict):
-            raise SyncError(f"{what}.marks: expected an object")
-        marks: dict[int, int] = {}
-        for k, v in raw.items():
-            if not k.isdigit() or not isinstance(v, int) or isinstance(v, bool) or v < 0:
-                raise SyncError(f"{what}.marks[{k!r}]: expected node id -> frames >= 0")
-            marks[int(k)] = v
-        return cls(_int(obj, "seq", what), _float(obj, "t", what), kind, shares, marks)
+        if len(data) < _PHASE_HEAD.size:
+            raise SyncError(f"{what}: {len(data)} bytes, shorter than the 22-byte header")
+        magic, version, kind, seq, t, n_shares, n_marks, n_nodes = _PHASE_HEAD.unpack_from(data)
+        if magic != PHASE_MAGIC:
+            raise SyncError(f"{what}.magic: expected {PHASE_MAGIC!r}, got {magic!r}")
+        if version != VERSION:
+            raise SyncError(f"{what}.version: expected {VERSION}, got {version}")
+        if kind >= len(_KINDS):
+            raise SyncError(f"{what}.kind: unknown phase {kind}")
+        if not math.isfinite(t):
+            raise SyncError(f"{what}.t: expected a finite number, got {t}")
+        listed = 0 if n_nodes == ALL_NODES else n_nodes
+        size = _PHASE_HEAD.size + n_shares * _SHARE.size + n_marks * _MARK.size + listed * 2
+        if len(data) != size:
+            raise SyncError(f"{what}: {len(data)} bytes, the counts say {size}")
+        off = _PHASE_HEAD.size
+        end = off + n_shares * _SHARE.size
+        shares = {k: float(v) for k, v in _SHARE.iter_unpack(data[off:end])}
+        if any(not (math.isfinite(v) and v >= 0) for v in shares.values()):
+            raise SyncError(f"{what}.shares: slots must be finite and >= 0")
+        off, end = end, end + n_marks * _MARK.size
+        marks = dict(_MARK.iter_unpack(data[off:end]))
+        nodes = None
+        if n_nodes != ALL_NODES:
+            nodes = tuple(k for (k,) in _NODE.iter_unpack(data[end:]))
+        return cls(seq, t, _KINDS[kind], shares, marks, nodes)
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,6 +215,10 @@ class Ack:
     """Its flow has a route up."""
     sent: int = 0
     """Frames it has sent on the mesh so far (its next envelope seq): the next watermark."""
+    control_to: tuple[int, ...] = ()
+    """Destinations of the unicast control frames it sent in this phase."""
+    control_broadcast: bool = False
+    """It broadcast a control frame other than a Hello in this phase."""
 
     def encode(self) -> bytes:
         obj: dict[str, Any] = {"v": VERSION, "id": self.node_id, "seq": self.seq}
@@ -172,6 +228,10 @@ class Ack:
             obj["route"] = True
         if self.sent:
             obj["sent"] = self.sent
+        if self.control_to:
+            obj["cto"] = list(self.control_to)
+        if self.control_broadcast:
+            obj["cb"] = True
         if self.control:
             obj["control"] = self.control
         if self.backlog:
@@ -189,6 +249,9 @@ class Ack:
         to = obj.get("to", [])
         if not isinstance(to, list) or not all(isinstance(x, int) for x in to):
             raise SyncError(f"{what}.to: expected a list of node ids")
+        cto = obj.get("cto", [])
+        if not isinstance(cto, list) or not all(isinstance(x, int) for x in cto):
+            raise SyncError(f"{what}.cto: expected a list of node ids")
         for name in ("control", "backlog", "gen", "sent"):
             obj.setdefault(name, 0)
         return cls(
@@ -201,6 +264,8 @@ class Ack:
             _int(obj, "gen", what),
             bool(obj.get("route", False)),
             _int(obj, "sent", what),
+            tuple(cto),
+            bool(obj.get("cb", False)),
         )
 
 
