@@ -230,11 +230,14 @@ class AgentProcess:
         # on the way (sent before the ground station heard DONE). Wait for it, so that what
         # the phase sees never depends on how fast a datagram was.
         tick = math.ceil(now / self._dt - 1e-6) * self._dt
-        if not self._stalled and not self.link.await_position(tick, TELEMETRY_WAIT_S):
-            self._stalled = True  # a dead autopilot: stop waiting until it speaks again
-            self.counters["telemetry_late"] += 1
-            log.warning("node %d: no position of t = %.1f s from the autopilot", self.node_id, tick)
-        fresh = self.link.poll(now)
+        if self._stalled:
+            fresh = self.link.poll(now)
+        else:
+            if not self.link.await_position(tick, TELEMETRY_WAIT_S):
+                self._stalled = True  # a dead autopilot: stop waiting until it speaks again
+                self.counters["telemetry_late"] += 1
+                log.warning("node %d: no position of t = %.1f s", self.node_id, tick)
+            fresh = self.link.take_fresh()
         if fresh is not None:
             self._stalled = False
             self._fresh = fresh

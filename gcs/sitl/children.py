@@ -15,10 +15,11 @@ from typing import IO
 
 log = logging.getLogger(__name__)
 
-CHILD_ENV = {**os.environ, "MAVLINK20": "1"}
-"""Every child speaks MAVLink 2 only; with MAVLINK20 set, pymavlink's mavutil loads its
-MAVLink 2 dialect alone instead of the MAVLink 1 one beside it (about 18 MB less per
-process, which adds up over 50 agents)."""
+CHILD_ENV = {**os.environ, "MAVLINK20": "1", "MAVLINK_DIALECT": "ardupilotmega"}
+"""Every child speaks MAVLink 2 and ArduPilot's dialect only: pymavlink's mavutil then loads
+that one dialect instead of its default "all" ones (MAVLink 1 and 2), and the agent's
+adapters skip the MAVLink 1 one mavutil imports for PyInstaller: about 35 MB less per
+process, which adds up over 50 agents."""
 
 
 @dataclass(slots=True)

@@ -64,6 +64,8 @@ from uav_agent.sitl.protocol import Ack, Phase, PhaseKind, Report
 log = logging.getLogger(__name__)
 
 BS_ID = 0
+CHILD_CHECK_TICKS = 5
+"""Ticks between two looks at the children (a crash is also noticed by a missing answer)."""
 SAMPLE_PERIOD_S = 1.0
 """How often the metrics sample the ground truth (the engine's default)."""
 MAX_ROUNDS = 1000
@@ -433,7 +435,7 @@ class _Runner:
                     time.sleep(lag)
             self._step_sim(t)
             self.monitor.set_now(t)
-            self._failures_due(t)
+            self._failures_due(t, check_children=k % CHILD_CHECK_TICKS == 0)
             last = math.floor(t / mac_s + 1e-9)
             for f in range(mac_done + 1, last + 1):
                 self._mac_frame(f * mac_s, t)
@@ -626,12 +628,13 @@ class _Runner:
     def _sample(self, t: float) -> None:
         self.recorder.on_sample(t, self._positions()[1:], self._alive())
 
-    def _failures_due(self, t: float) -> None:
+    def _failures_due(self, t: float, *, check_children: bool) -> None:
         for node, when in self.world.failures.items():
             uav = self.uavs.get(node)
             if uav is not None and uav.live and when <= t + 1e-9:
                 self._fail(node, t, "failure", kill_vehicle=False)
-        self._check_children(t)
+        if check_children:
+            self._check_children(t)
 
     def _check_children(self, t: float) -> None:
         for child in self.children.exited():

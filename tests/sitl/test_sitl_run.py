@@ -177,3 +177,31 @@ def test_lockstep_runs_are_repeatable(tmp_path: Path) -> None:
     assert summaries[0]["flows"]["mean"] >= 1  # data flowed: the data plane is covered too
     assert summaries[0] == summaries[1]
     assert events[0] == events[1]
+
+
+def test_scenario_failures_stop_the_drawn_agent_and_vehicle_at_their_time(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    scenario = _scenario(
+        40.0,
+        "failures.fraction=0.2",
+        "failures.window_start_s=10",
+        "failures.window_end_s=30",
+    )
+    result = SitlRun(scenario, SitlOptions(out_dir=out, seed=1)).run()
+    assert not result.partial
+    ((node, when),) = result.failures.items()  # one UAV of five
+    failed = [e for e in _events(out) if e["kind"] == "uav_failed"]
+    assert [(e["node"], e["reason"]) for e in failed] == [(node, "failure")]
+    # Stopped at the first tick at or after its drawn time, which is the engine's draw.
+    import numpy as np
+
+    from gcs.engine.world import draw_world, node_seeds
+
+    world_seq, _, _ = node_seeds(1, 5)
+    drawn = draw_world(scenario, np.random.default_rng(world_seq)).failures
+    assert set(drawn) == {node}
+    assert drawn[node] <= when < drawn[node] + 0.2 + 1e-9
+    # The stopped agent still reported (nothing lost), and its plane fell silent with it.
+    assert _metrics(out)["extra"]["sitl"]["reports_missing"] == []
+    assert _last_fix_s(out, node) <= drawn[node] + 0.3
+    assert _orphans(str(out)) == []

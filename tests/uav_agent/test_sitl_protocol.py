@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+from pathlib import Path
 
 import pytest
 from hypothesis import given
@@ -10,7 +11,6 @@ from hypothesis import strategies as st
 
 from uav_agent.sitl.clock import LockstepClock
 from uav_agent.sitl.protocol import Ack, Phase, PhaseKind, Report, SyncError
-
 
 PINNED_PHASE = bytes.fromhex(
     "5350"  # magic "SP"
@@ -44,21 +44,34 @@ def test_phase_round_trip_and_pinned_bytes() -> None:
 
 
 def test_the_docs_pin_the_same_phase_bytes() -> None:
-    from pathlib import Path
-
     text = Path("docs/sitl.md").read_text()
-    assert PINNED_PHASE.hex() in text.replace(" ", "")
+    assert PINNED_PHASE.hex() in "".join(text.split())
+
+
+PINNED_ACK = bytes.fromhex(
+    "5341"
+    "01"
+    "07"  # magic "SA", version 1, flags busy | route | control_broadcast
+    "0004"
+    "00000009"
+    "0002"  # node 4, seq 9, 2 control frames
+    "0000001e"
+    "00000064"
+    "00000037"  # backlog 30, generated 100, sent 55
+    "0002"
+    "0001"  # 2 burst next hops, 1 control destination
+    "0002"
+    "0000"
+    "0007"  # bursts to 2 and 0; control to 7
+)
 
 
 def test_ack_round_trip_and_pinned_bytes() -> None:
     a = Ack(4, 9, 2, 30, True, (2, 0), 100, True, 55, (7,), True)
-    data = a.encode()
-    assert data == (
-        b'{"v":1,"id":4,"seq":9,"gen":100,"route":true,"sent":55,"cto":[7],"cb":true,'
-        b'"control":2,"backlog":30,"busy":true,"to":[2,0]}'
-    )
-    assert Ack.decode(data) == a
+    assert a.encode() == PINNED_ACK
+    assert Ack.decode(PINNED_ACK) == a
     assert Ack.decode(Ack(1, 2).encode()) == Ack(1, 2)
+    assert PINNED_ACK.hex() in "".join(Path("docs/sitl.md").read_text().split())
 
 
 def test_report_round_trip() -> None:
@@ -89,8 +102,10 @@ def test_bad_phases_name_the_field(data: bytes, field: str) -> None:
 
 
 def test_bad_acks_and_reports_name_the_field() -> None:
-    with pytest.raises(SyncError, match=r"^Ack\.to"):
-        Ack.decode(b'{"v":1,"id":1,"seq":1,"to":"x"}')
+    with pytest.raises(SyncError, match=r"^Ack\.magic"):
+        Ack.decode(b"XX" + PINNED_ACK[2:])
+    with pytest.raises(SyncError, match=r"^Ack: 33 bytes, the counts say 34"):
+        Ack.decode(PINNED_ACK[:-1])
     with pytest.raises(SyncError, match=r"^Report\.records\[0\]"):
         Report.decode(b'{"v":1,"id":1,"records":[[1,2]]}')
 

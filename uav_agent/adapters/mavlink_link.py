@@ -271,9 +271,11 @@ class MavlinkLink:
         return self._position_boot_s
 
     def await_position(self, boot_s: float, timeout_s: float) -> bool:
-        """Read until a position stamped ``boot_s`` or later has come, or ``timeout_s`` wall
-        seconds have passed; True if it came. (A lockstep driver knows the step was taken.)"""
+        """Read what is pending and run due timers, then go on reading until a position
+        stamped ``boot_s`` or later has come, or ``timeout_s`` wall seconds have passed; True
+        if it came. (A lockstep driver knows the step was taken.)"""
         deadline = time.monotonic() + timeout_s
+        self._service(self._clock())
         while self._position_boot_s < boot_s - 1e-6:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -281,6 +283,14 @@ class MavlinkLink:
             self._conn.select(min(left, 0.05))
             self._service(self._clock())
         return True
+
+    def take_fresh(self) -> Telemetry | None:
+        """The telemetry if a new position came since the last take or poll (no reading:
+        after :meth:`await_position`)."""
+        if not self._fresh:
+            return None
+        self._fresh = False
+        return self.telemetry
 
     def pending(self) -> list[str]:
         """Labels of the commands still waiting for their acknowledgement."""

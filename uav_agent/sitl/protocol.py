@@ -3,8 +3,8 @@ acknowledgements and their monitor reports, over Zenoh.
 
 These are not radio frames (those are mesh packets in envelopes, range-gated): they travel
 outside the range gate, between each node and the ground station, like the wired back channel
-of a test range. The phase command is binary (every node decodes every phase); the
-acknowledgements and reports are JSON objects (version ``v`` = 1). The layouts are in
+of a test range. The phase commands and acknowledgements are binary (one per node and
+phase); the monitor reports are JSON objects (version ``v`` = 1). The layouts are in
 ``docs/sitl.md``. Keys, under the run's prefix ``P`` (default ``swarm``):
 
 ``P/sync/phase``
@@ -197,7 +197,23 @@ class Phase:
 
 @dataclass(frozen=True, slots=True)
 class Ack:
-    """A node's answer to phase ``seq``: sent after everything it sent in that phase."""
+    """A node's answer to phase ``seq``: sent after everything it sent in that phase.
+
+    Binary, big-endian (the ground station decodes one per node and phase)::
+
+        off size field      encoding
+          0    2 magic      "SA"
+          2    1 version    1
+          3    1 flags      1 busy, 2 route, 4 control_broadcast
+          4    2 node       u16
+          6    4 seq        u32 (0: connected and ready)
+         10    2 control    u16, non-Hello control frames sent (capped)
+         12    4 backlog    u32, packets queued
+         16    4 generated  u32, packets its source generated so far
+         20    4 sent       u32, frames sent on the mesh so far
+         24    2 n_to       u16, then n_to x u16: next hops of its bursts
+         26    2 n_cto      u16, then n_cto x u16: destinations of its control unicasts
+    """
 
     node_id: int
     seq: int
@@ -221,52 +237,59 @@ class Ack:
     """It broadcast a control frame other than a Hello in this phase."""
 
     def encode(self) -> bytes:
-        obj: dict[str, Any] = {"v": VERSION, "id": self.node_id, "seq": self.seq}
-        if self.generated:
-            obj["gen"] = self.generated
-        if self.route:
-            obj["route"] = True
-        if self.sent:
-            obj["sent"] = self.sent
-        if self.control_to:
-            obj["cto"] = list(self.control_to)
-        if self.control_broadcast:
-            obj["cb"] = True
-        if self.control:
-            obj["control"] = self.control
-        if self.backlog:
-            obj["backlog"] = self.backlog
-        if self.busy:
-            obj["busy"] = True
-        if self.bursts_to:
-            obj["to"] = list(self.bursts_to)
-        return _dumps(obj)
+        flags = (
+            (self.busy and _BUSY) | (self.route and _ROUTE) | (self.control_broadcast and _CBCAST)
+        )
+        head = _ACK_HEAD.pack(
+            ACK_MAGIC,
+            VERSION,
+            flags,
+            self.node_id,
+            self.seq,
+            min(self.control, 0xFFFF),
+            self.backlog,
+            self.generated,
+            self.sent,
+            len(self.bursts_to),
+            len(self.control_to),
+        )
+        ids = self.bursts_to + self.control_to
+        return head + struct.pack(f">{len(ids)}H", *ids)
 
     @classmethod
     def decode(cls, data: bytes) -> Ack:
         what = "Ack"
-        obj = _load(data, what)
-        to = obj.get("to", [])
-        if not isinstance(to, list) or not all(isinstance(x, int) for x in to):
-            raise SyncError(f"{what}.to: expected a list of node ids")
-        cto = obj.get("cto", [])
-        if not isinstance(cto, list) or not all(isinstance(x, int) for x in cto):
-            raise SyncError(f"{what}.cto: expected a list of node ids")
-        for name in ("control", "backlog", "gen", "sent"):
-            obj.setdefault(name, 0)
-        return cls(
-            _int(obj, "id", what),
-            _int(obj, "seq", what),
-            _int(obj, "control", what),
-            _int(obj, "backlog", what),
-            bool(obj.get("busy", False)),
-            tuple(to),
-            _int(obj, "gen", what),
-            bool(obj.get("route", False)),
-            _int(obj, "sent", what),
-            tuple(cto),
-            bool(obj.get("cb", False)),
+        if len(data) < _ACK_HEAD.size:
+            raise SyncError(f"{what}: {len(data)} bytes, shorter than the 28-byte header")
+        magic, version, flags, node, seq, control, backlog, gen, sent, n_to, n_cto = (
+            _ACK_HEAD.unpack_from(data)
         )
+        if magic != ACK_MAGIC:
+            raise SyncError(f"{what}.magic: expected {ACK_MAGIC!r}, got {magic!r}")
+        if version != VERSION:
+            raise SyncError(f"{what}.version: expected {VERSION}, got {version}")
+        size = _ACK_HEAD.size + 2 * (n_to + n_cto)
+        if len(data) != size:
+            raise SyncError(f"{what}: {len(data)} bytes, the counts say {size}")
+        ids = struct.unpack_from(f">{n_to + n_cto}H", data, _ACK_HEAD.size)
+        return cls(
+            node,
+            seq,
+            control,
+            backlog,
+            bool(flags & _BUSY),
+            tuple(ids[:n_to]),
+            gen,
+            bool(flags & _ROUTE),
+            sent,
+            tuple(ids[n_to:]),
+            bool(flags & _CBCAST),
+        )
+
+
+_ACK_HEAD = struct.Struct(">2sBBHIHIIIHH")
+ACK_MAGIC = b"SA"
+_BUSY, _ROUTE, _CBCAST = 1, 2, 4
 
 
 @dataclass(frozen=True, slots=True)
