@@ -7,6 +7,7 @@ values, so that a launcher can call it directly.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import logging
 import signal
@@ -141,6 +142,11 @@ def run_agent(config: AgentConfig) -> int:
         if lockstep_clock is not None:
             link.connect(config.connect_timeout_s)
             sync = SyncClient(mesh.session, config.sysid)
+            # What was built so far lives as long as the process: keep the collector off
+            # it, and collect the young generation less often (a run makes many small,
+            # short-lived objects; a 50-agent run shares two cores).
+            gc.freeze()
+            gc.set_threshold(20_000, 20, 20)
             log.info("node %d: connected; following the ground station's phases", config.sysid)
             ok = process.run_lockstep(
                 sync, lockstep_clock.set, phase_timeout_s=config.phase_timeout_s

@@ -134,18 +134,8 @@ class AgentProcess:
                 agent.on_frame(now, data, sender)
         if now + 1e-9 >= agent.get_timer():
             agent.handle_timer(now)
-        frames = agent.frames_to_send()
-        if frames and position is not None:
-            for frame in frames:
-                try:
-                    self.mesh.send(now, position, frame)
-                except EnvelopeError as err:
-                    self.counters["frames_dropped"] += 1
-                    log.warning("node %d: frame not sent: %s", self.node_id, err)
-                else:
-                    self.counters["frames_out"] += 1
-        elif frames:
-            self.counters["frames_dropped"] += len(frames)  # no position yet: cannot gate
+        for frame in agent.frames_to_send():
+            self._send(now, position, frame)
         for command in agent.commands():
             self.link.send(command)
             self.counters["commands_sent"] += 1

@@ -41,6 +41,28 @@ def frame_shares(
     )
 
 
+def shares_by_node(
+    backlog: dict[int, int],
+    positions: npt.NDArray[np.float64],
+    alive: Sequence[int],
+    radius_m: float,
+    radio: RadioParams,
+) -> dict[int, float]:
+    """:func:`frame_shares` keyed by node: ``backlog`` of the nodes with traffic, ``positions``
+    indexed by node id, ``alive`` the live node ids; nodes with no slot are left out."""
+    if not backlog:
+        return {}
+    nodes = sorted(backlog)
+    got = frame_shares(
+        positions[np.asarray(nodes)],
+        positions[np.asarray(alive)],
+        [backlog[k] for k in nodes],
+        radius_m,
+        radio,
+    )
+    return {k: float(v) for k, v in zip(nodes, got.tolist(), strict=True) if v > 0}
+
+
 class DataChannel:
     """TDMA frames for ``nodes`` (index = node id: 0 the BS, then the UAVs)."""
 

@@ -26,6 +26,7 @@ reports and the results are written, marked partial. Every child is stopped on e
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import logging
 import math
@@ -40,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from fw_sim.geo import GeoFrame
-from gcs.engine.channel import frame_shares
+from gcs.engine.channel import shares_by_node
 from gcs.engine.swarm import EngineResult
 from gcs.engine.world import World, airframe_params, battery_params, draw_world, node_seeds
 from gcs.metrics import SwarmMetricsRecorder
@@ -403,7 +404,15 @@ class _Runner:
         error: SitlError | None = None
         try:
             self._start()
-            self._loop()
+            # As in the agents: what start-up built stays; collect the young less often.
+            gc.freeze()
+            previous = gc.get_threshold()
+            gc.set_threshold(20_000, 20, 20)
+            try:
+                self._loop()
+            finally:
+                gc.set_threshold(*previous)
+                gc.unfreeze()
         except KeyboardInterrupt:
             partial = True
             log.warning("stopped at t = %.1f s: the results are partial", self.t)
@@ -472,19 +481,14 @@ class _Runner:
             return
         acks = self._phase(PhaseKind.DATA, tf)
         backlog = {k: a.backlog for k, a in acks.items() if a.backlog > 0}
-        shares: dict[int, float] = {}
-        if backlog:
-            nodes = sorted(backlog)
-            pos = self._positions()
-            alive = [BS_ID, *(u.node for u in self.uavs.values() if u.live)]
-            got = frame_shares(
-                pos[np.asarray(nodes)],
-                pos[np.asarray(alive)],
-                [backlog[k] for k in nodes],
-                self.params.radio_range_m,
-                self.params.radio,
-            )
-            shares = {k: float(v) for k, v in zip(nodes, got.tolist(), strict=True) if v > 0}
+        alive = [BS_ID, *(u.node for u in self.uavs.values() if u.live)]
+        shares = shares_by_node(
+            backlog,
+            self._positions() if backlog else np.zeros((0, 2)),
+            alive,
+            self.params.radio_range_m,
+            self.params.radio,
+        )
         if shares:
             self._rounds(PhaseKind.SERVE, tf, shares)
 

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from gcs.engine.channel import frame_shares
+from gcs.engine.channel import shares_by_node
 from uav_agent.config import load_scenario
 from uav_agent.core.agent import UavAgent
 from uav_agent.core.base_station import BaseStation
@@ -104,20 +104,11 @@ class LockstepNet:
                 continue
             res = self.phase(PhaseKind.DATA, tf)
             backlog = {k: r.backlog for k, r in res.items() if r.backlog > 0}
-            shares: dict[int, float] = {}
-            if backlog:
-                nodes = sorted(backlog)
-                live = [k for k in self.drivers if self.alive[k]]
-                pos = np.asarray([self.where(k, tf) for k in nodes])
-                allpos = np.asarray([self.where(k, tf) for k in live])
-                got = frame_shares(
-                    pos,
-                    allpos,
-                    [backlog[k] for k in nodes],
-                    self.params.radio_range_m,
-                    self.params.radio,
-                )
-                shares = {k: float(v) for k, v in zip(nodes, got.tolist(), strict=True) if v > 0}
+            live = [k for k in self.drivers if self.alive[k]]
+            pos = np.asarray([self.where(k, tf) for k in range(max(self.drivers) + 1)])
+            shares = shares_by_node(
+                backlog, pos, live, self.params.radio_range_m, self.params.radio
+            )
             self.rounds(PhaseKind.SERVE, tf, shares)
         self.rounds(PhaseKind.STEP, t)
 
