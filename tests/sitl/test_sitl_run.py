@@ -205,3 +205,34 @@ def test_scenario_failures_stop_the_drawn_agent_and_vehicle_at_their_time(tmp_pa
     assert _metrics(out)["extra"]["sitl"]["reports_missing"] == []
     assert _last_fix_s(out, node) <= drawn[node] + 0.3
     assert _orphans(str(out)) == []
+
+
+def test_ctrl_c_on_gcs_run_stops_everything_and_writes_partial_results(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "run", SCENARIO, "--out", str(out), "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,  # the signal goes to the ground station alone
+    )
+    try:
+        deadline = time.monotonic() + 120
+        # Running: every agent has been started and the clock has moved.
+        while not (out / "sitl" / "uav005.log").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(4.0)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err.decode()
+    metrics = _metrics(out)
+    assert metrics["partial"] is True
+    assert 0 < metrics["extra"]["sim_time_s"]["1"] < 300
+    assert _orphans(str(out)) == []
