@@ -23,8 +23,8 @@ examples:
 what starts (all on 127.0.0.1): this process (Zenoh router, the base station, the run
 clock, the telemetry monitor, the metrics), one fw-sim with every vehicle in lockstep, and
 one uav-agent per UAV. Watch a UAV live: fw-sim's vehicle k listens on UDP port
-BASE+k-1 (printed at the start and in DIR/sitl/fw_sim.log); point MAVProxy at it, e.g.
-  mavproxy.py --master udpout:127.0.0.1:PORT
+BASE+k-1 (printed at the start; choose BASE with --base-port); point MAVProxy at it, e.g.
+  mavproxy.py --master udpout:127.0.0.1:PORT --streamrate=-1
 or add a UDP link to it in QGroundControl (Comm Links > UDP, server 127.0.0.1:PORT).
 
 results (DIR): the same files as `gcs simulate` (metrics.json, coverage.csv, flows.csv,
@@ -131,8 +131,19 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
     if not args.quiet:
         bar = tqdm(total=round(scenario.run.duration_s), unit="sim s", dynamic_ncols=True)
 
+    told: list[bool] = []
+
     def progress(st: LiveStatus) -> None:
         assert bar is not None
+        if not told and st.vehicle_ports:
+            told.append(True)
+            bar.write(
+                f"UAV 1..{len(st.vehicle_ports)}: fw-sim UDP 127.0.0.1:{st.vehicle_ports[0]}"
+                f"..{st.vehicle_ports[-1]} (watch one: mavproxy.py --master "
+                f"udpout:127.0.0.1:{st.vehicle_ports[0]} --streamrate=-1); "
+                f"Zenoh router {st.zenoh_endpoint}; "
+                f"process logs in {out / 'sitl'}"
+            )
         bar.update(round(st.t) - bar.n)
         pdr = "-" if st.generated == 0 else f"{st.pdr:.1f}%"
         bar.set_postfix_str(

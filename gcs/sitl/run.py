@@ -124,6 +124,9 @@ class LiveStatus:
     failed: int = 0
     pids: dict[str, int] = field(default_factory=dict)
     """The running children by name (fw-sim, uavNNN): for tools that watch them."""
+    vehicle_ports: list[int] = field(default_factory=list)
+    """fw-sim's UDP port of vehicle k at index k - 1 (where a ground station can watch it)."""
+    zenoh_endpoint: str = ""
 
     @property
     def pdr(self) -> float:
@@ -283,6 +286,15 @@ class _Runner:
         self.children.start("fw-sim", fw_argv, self.sitl_dir / "fw_sim.log")
         info = self._wait_ready(ready, o.connect_timeout_s)
         ports = [int(p) for p in info["ports"]]
+        self.status.vehicle_ports = ports
+        self.status.zenoh_endpoint = endpoint
+        log.info(
+            "fw-sim vehicles on UDP 127.0.0.1:%d..%d, Zenoh router on %s, logs in %s",
+            ports[0],
+            ports[-1],
+            endpoint,
+            self.sitl_dir,
+        )
         self.fw_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.fw_sock.bind(("127.0.0.1", 0))
         self.fw_addr = ("127.0.0.1", int(info["lockstep_port"]))
