@@ -248,7 +248,13 @@ class _Runner:
         )
         sysids = list(range(1, self.n + 1))
         self.monitor = BackgroundMonitor(
-            TelemetryMonitor(self.geo, sysids, tlog_dir=tlog_dir, unix_time_at_start=time.time())
+            TelemetryMonitor(
+                self.geo,
+                sysids,
+                tlog_dir=tlog_dir,
+                unix_time_at_start=time.time(),
+                signing_key=o.signing_key,
+            )
         )
         base = o.base_port if o.base_port is not None else _free_udp_block(self.n)
         ready = self.sitl_dir / "fw_sim.ready.json"

@@ -168,6 +168,7 @@ class TelemetryMonitor:
         unix_time_at_start: float | None = None,
         source_system: int = 255,
         source_component: int = 190,
+        signing_key: bytes | None = None,
     ) -> None:
         ids = [int(s) for s in sysids]
         if len(set(ids)) != len(ids):
@@ -186,6 +187,14 @@ class TelemetryMonitor:
         self._outbox = _Outbox()
         # MAVLink 2 from the first byte: a v20 dialect object never falls back to MAVLink 1.
         self._mav = M.MAVLink(self._outbox, srcSystem=source_system, srcComponent=source_component)
+        if signing_key is not None:
+            # What it sends (a PARAM_SET that kills a vehicle) must pass a signed vehicle's
+            # check; what it hears is parsed whether signed or not.
+            if len(signing_key) != 32:
+                raise ValueError(f"signing key must be 32 bytes, got {len(signing_key)}")
+            self._mav.signing.secret_key = signing_key
+            self._mav.signing.sign_outgoing = True
+            self._mav.signing.link_id = 0
         self._last_usec = 0
         self._closed = False
         host = bind[0]

@@ -156,13 +156,25 @@ def test_malformed_and_out_of_range_mesh_frames_are_counted_and_dropped(tmp_path
     assert _orphans(str(out)) == []
 
 
-def test_a_signed_run_flies(tmp_path: Path) -> None:
+def test_a_signed_run_flies_and_a_crash_still_kills_its_signed_vehicle(tmp_path: Path) -> None:
     out = tmp_path / "run"
     key = bytes(range(32))
-    result = SitlRun(_scenario(20.0), SitlOptions(out_dir=out, seed=1, signing_key=key)).run()
-    assert not result.partial
+    killed: list[int] = []
+
+    def progress(st: LiveStatus) -> None:
+        if st.t >= 10.0 and not killed and "uav004" in st.pids:
+            killed.append(st.pids["uav004"])
+            os.kill(st.pids["uav004"], signal.SIGKILL)
+
+    result = SitlRun(
+        _scenario(20.0), SitlOptions(out_dir=out, seed=1, signing_key=key), progress
+    ).run()
+    assert not result.partial and killed
     counters = _metrics(out)["extra"]["counters"]["1"]
-    assert counters["process_telemetry"] >= 5 * 90  # every UAV heard its autopilot
+    assert counters["process_telemetry"] >= 4 * 90  # every UAV heard its autopilot
+    assert counters.get("mavlink_frames_bad_signature", 0) == 0
+    # The monitor's signed PARAM_SET was accepted: the crashed agent's plane fell silent.
+    assert _last_fix_s(out, 4) < 12.0 < _last_fix_s(out, 3)
     assert _orphans(str(out)) == []
 
 
