@@ -36,6 +36,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -114,6 +115,9 @@ class AgentProcess:
         self._fresh: Telemetry | None = None
         self._holdback = Holdback()
         self._dt = scenario.run.physics_dt_s
+        start, end = self.params.metrics_window
+        self._snap_at = 0.5 * (start + end)
+        self._snapshot: dict[str, Any] | None = None
         self._stalled = False
 
     # --- the loop ---------------------------------------------------------------------------
@@ -240,6 +244,9 @@ class AgentProcess:
         position = latest.position if latest is not None else None
         self._hear(phase, position)
         result = driver.run_phase(phase)
+        if phase.kind is PhaseKind.STEP and self._snapshot is None and now >= self._snap_at:
+            # The route map of the results: each node's part at the window's middle.
+            self._snapshot = driver.snapshot(now)
         for frame in result.frames:
             self._send(now, position, frame)
         for command in driver.commands():
@@ -296,6 +303,9 @@ class AgentProcess:
 
     def _final(self, sync: SyncClient, now: float) -> None:
         final = self.driver.final_report(now)
+        final["snapshot"] = (
+            self._snapshot if self._snapshot is not None else self.driver.snapshot(now)
+        )
         final["counters"] = {
             **final["counters"],
             **{f"process_{k}": v for k, v in self.counters.items()},

@@ -46,9 +46,9 @@ from uav_agent.core.mesh_node import MeshNode
 from uav_agent.core.params import AgentParams, agent_params_from_scenario
 from uav_agent.core.sensor import TargetSensor
 from uav_agent.mesh.packet_types import HEADER_SIZE, PacketType
-from uav_agent.mobility.mask import MaskOrientation
 from uav_agent.mobility.records import OracleView
 from uav_agent.radio.ledger import IN_FLIGHT, PacketLedger
+from uav_agent.sitl.node_driver import mask_entry
 
 log = logging.getLogger(__name__)
 
@@ -420,22 +420,11 @@ class SwarmEngine:
                 pipe = a.routing.pipe_nodes(a.node_id)
                 if pipe:
                     pipes[str(a.node_id)] = list(pipe)
-        half_long, half_short = self.params.mask_half_cells
         masks = []
         for k, node in enumerate(self.nodes):
             m = node.routing.mask(t) if self.alive[k] else None
             if m is not None:
-                orientation = (
-                    "east-west" if m.orientation == MaskOrientation.EAST_WEST else "north-south"
-                )
-                masks.append(
-                    {
-                        "cell": list(m.centre_cell),
-                        "orientation": orientation,
-                        "half_long": half_long,
-                        "half_short": half_short,
-                    }
-                )
+                masks.append(mask_entry(m, self.params.mask_half_cells))
         self.snapshot = {
             "t": t,
             "positions": {

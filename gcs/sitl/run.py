@@ -223,6 +223,11 @@ class _Runner:
         self.routes_up: set[int] = set()
         self.t = 0.0
         self.window = (s.run.metrics_start_s, s.run.metrics_end_s)
+        self.snap_at = 0.5 * (self.window[0] + self.window[1])
+        """When the route map is drawn: each agent snapshots its part at its first STEP here."""
+        self.bs_snapshot: dict[str, Any] | None = None
+        self.snap_positions: dict[str, list[float]] | None = None
+        """The vehicles' true positions at the snapshot (the monitor's ground truth)."""
 
     # --- start ------------------------------------------------------------------------------
 
@@ -468,6 +473,13 @@ class _Runner:
                 self._mac_frame(f * mac_s, t)
             mac_done = last
             self._rounds(PhaseKind.STEP, t)
+            if self.bs_snapshot is None and t >= self.snap_at:
+                self.bs_snapshot = self.bs_driver.snapshot(t)
+                pos = self._positions()
+                self.snap_positions = {
+                    str(k): [float(pos[k, 0]), float(pos[k, 1])]
+                    for k in [BS_ID, *(u.node for u in self.uavs.values() if u.live)]
+                }
             if k % sample_every == 0:
                 self._sample(t)
             if self.on_progress is not None:
@@ -746,7 +758,7 @@ class _Runner:
             self.t,
             {k: v for k, v in failures.items() if v is not None},
             routing.flows,
-            None,
+            self._snapshot(),
             ledger,
         )
         if self.uavs:
@@ -764,6 +776,48 @@ class _Runner:
             }
             write_run(self.out, self.s, [result], partial, more)
         return result
+
+    def _snapshot(self) -> dict[str, Any] | None:
+        """The route map from the nodes' parts (see ``gcs.results.routing_plots``): what each
+        live agent had at the window's middle (or at the end, for a run stopped before)."""
+        before_mid = self.t < self.snap_at
+        bs = self.bs_snapshot if self.bs_snapshot is not None else self.bs_driver.snapshot(self.t)
+        parts: dict[int, dict[str, Any]] = {BS_ID: bs}
+        for u in self.uavs.values():
+            part = (u.report or {}).get("snapshot")
+            if not isinstance(part, dict):
+                continue
+            taken = float(part.get("t", -1.0))
+            if not before_mid and taken < self.snap_at - 1e-6:
+                continue  # it died or stopped before the middle
+            if u.failed_at is not None and u.failed_at <= taken:
+                continue
+            parts[u.node] = part
+        if self.snap_positions is not None:
+            positions = dict(self.snap_positions)
+        else:
+            pos = self._positions()
+            positions = {str(k): [float(pos[k, 0]), float(pos[k, 1])] for k in parts}
+        # A route or pipe can name a node that died since its owner last heard of it.
+        routes = {
+            str(k): p["route"]
+            for k, p in sorted(parts.items())
+            if "route" in p and all(str(n) in positions for n in p["route"])
+        }
+        pipes = {
+            str(k): [n for n in p["pipe"] if str(n) in positions]
+            for k, p in sorted(parts.items())
+            if "pipe" in p
+        }
+        return {
+            "t": float(bs["t"]),
+            "positions": positions,
+            "routes": routes,
+            "pipes": {k: v for k, v in pipes.items() if v},
+            "masks": [p["mask"] for _, p in sorted(parts.items()) if "mask" in p],
+            "targets": [[float(e), float(n)] for e, n in self.s.target_positions],
+            "cell_m": float(self.params.grid.cell_m),
+        }
 
     def _collect_reports(self, timeout_s: float) -> None:
         assert self.sync is not None

@@ -90,6 +90,8 @@ def test_five_uavs_find_a_target_route_data_to_the_bs_and_leave_no_orphan(tmp_pa
     counters = metrics["extra"]["counters"]["1"]
     assert counters["bursts_in"] > 0 and counters["acks_in"] > 0
     assert metrics["extra"]["sitl"]["reports_missing"] == []
+    # The route map, from the agents' own parts at the window's middle.
+    assert (out / "route_map.png").stat().st_size > 10_000
     # One telemetry log per UAV, readable by pymavlink.
     for k in range(1, 6):
         log = mavutil.mavlink_connection(str(out / "tlogs" / f"uav{k:03d}.tlog"))
