@@ -628,12 +628,12 @@ class _Runner:
         for _, a in sorted(acks.items()):
             self.busy.update(a.bursts_to)
         for k, a in sorted(acks.items()):
-            if a.generated:
+            if a.generated:  # a source's STEP answer: its count and its route, both current
                 self.generated[k] = a.generated
-            if a.route:
-                self.routes_up.add(k)
-            elif a.generated or k in self.routes_up:
-                self.routes_up.discard(k)
+                if a.route:
+                    self.routes_up.add(k)
+                else:
+                    self.routes_up.discard(k)
         self.busy = {k for k in self.busy if k == BS_ID or (k in self.uavs and self.uavs[k].live)}
         assert self.sync is not None
         for report in self.sync.reports():
