@@ -20,14 +20,20 @@ def chain(hops: int) -> dict[int, object]:
     return {k: (lambda t, k=k: (BS[0], BS[1] + 800.0 * k)) for k in range(1, hops + 1)}
 
 
+def _start_flow(net: LockstepNet, source: int, hellos_s: float = 20.0) -> UavAgent:
+    """Let the Hellos settle, then start ``source``'s flow; its agent."""
+    net.run_until(hellos_s)
+    agent = net.drivers[source].node
+    assert isinstance(agent, UavAgent)
+    agent.start_source(net.t)
+    net.busy.add(source)
+    return agent
+
+
 @pytest.mark.parametrize("scheme", ["aodv", "pipe", "tc-pipe", "relay"])
 def test_a_flow_over_a_chain_reaches_the_bs(scheme: str) -> None:
     net = LockstepNet(smoke_params(scheme=scheme), chain(3))  # type: ignore[arg-type]
-    net.run_until(20.0)
-    source = net.drivers[3].node
-    assert isinstance(source, UavAgent)
-    source.start_source(net.t)
-    net.busy.add(3)
+    source = _start_flow(net, 3)
     net.run_until(80.0)
     delivered = net.bs.radio.ledger.totals(window=False)["delivered"]
     generated = source.radio.ledger.totals(window=False)["generated"]
@@ -41,11 +47,7 @@ def test_a_flow_over_a_chain_reaches_the_bs(scheme: str) -> None:
 def test_a_next_hop_that_leaves_is_a_link_failure() -> None:
     positions = chain(2)
     net = LockstepNet(smoke_params(scheme="aodv"), positions)  # type: ignore[arg-type]
-    net.run_until(20.0)
-    src = net.drivers[2].node
-    assert isinstance(src, UavAgent)
-    src.start_source(net.t)
-    net.busy.add(2)
+    src = _start_flow(net, 2)
     net.run_until(40.0)
     assert net.bs.radio.ledger.totals(window=False)["delivered"] > 0
     positions[1] = lambda t: (BS[0] + 5000.0, BS[1])
@@ -58,11 +60,7 @@ def test_a_next_hop_that_leaves_is_a_link_failure() -> None:
 
 def test_every_packet_is_accounted_for_in_the_final_reports() -> None:
     net = LockstepNet(smoke_params(scheme="pipe"), chain(3))  # type: ignore[arg-type]
-    net.run_until(20.0)
-    src = net.drivers[3].node
-    assert isinstance(src, UavAgent)
-    src.start_source(net.t)
-    net.busy.add(3)
+    _start_flow(net, 3)
     net.run_until(33.3)
     net.finish()
     total = PacketLedger(net.params.metrics_window)
