@@ -250,3 +250,17 @@ def test_ctrl_c_on_gcs_run_stops_everything_and_writes_partial_results(tmp_path:
     assert metrics["partial"] is True
     assert 0 < metrics["extra"]["sim_time_s"]["1"] < 300
     assert _orphans(str(out)) == []
+
+
+def test_a_paced_run_gives_the_lockstep_run_s_results(tmp_path: Path) -> None:
+    # --speedup only paces the same lockstep clock: the results cannot depend on it.
+    outs = []
+    for k, speedup in enumerate((None, 40.0)):
+        out = tmp_path / f"run{k}"
+        r = SitlRun(_scenario(20.0), SitlOptions(out_dir=out, seed=2, speedup=speedup)).run()
+        assert not r.partial
+        outs.append(out)
+    assert _metrics(outs[0])["extra"]["sitl"]["mode"] == "lockstep"
+    assert _metrics(outs[1])["extra"]["sitl"]["mode"] == "paced x40.0"
+    assert _metrics(outs[0])["summary"] == _metrics(outs[1])["summary"]
+    assert (outs[0] / "events.jsonl").read_text() == (outs[1] / "events.jsonl").read_text()
