@@ -19,13 +19,13 @@ import zenoh
 
 from fw_sim.clock import ScaledClock
 from fw_sim.geo import GeoFrame
+from uav_agent.adapters.lockstep_clock import LockstepClock
 from uav_agent.adapters.mavlink_link import LEAN_SILENCE, MavlinkLink, MavlinkLinkError
 from uav_agent.adapters.zenoh_mesh import DEFAULT_ENDPOINT, ZenohMesh
 from uav_agent.adapters.zenoh_sync import SyncClient
 from uav_agent.config import Scenario, ScenarioError, load_scenario
 from uav_agent.core.io import Record
 from uav_agent.process import AgentProcess
-from uav_agent.sitl.clock import LockstepClock
 
 log = logging.getLogger("uav_agent")
 records_log = logging.getLogger("uav_agent.records")

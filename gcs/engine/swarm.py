@@ -38,17 +38,18 @@ from gcs.engine.radio import RangeGate
 from gcs.engine.world import airframe_params, battery_params, draw_world, node_seeds
 from gcs.metrics import SeedMetrics, SwarmMetricsRecorder
 from gcs.metrics.routing import FlowRow, routing_metrics
+from gcs.results.snapshot import assemble_snapshot
 from uav_agent.config import Scenario
 from uav_agent.core.agent import Role, UavAgent
 from uav_agent.core.base_station import BaseStation
 from uav_agent.core.io import Frame, GoTo, Loiter, Record, Telemetry
 from uav_agent.core.mesh_node import MeshNode
 from uav_agent.core.params import AgentParams, agent_params_from_scenario
+from uav_agent.core.route_map import route_map_part
 from uav_agent.core.sensor import TargetSensor
 from uav_agent.mesh.packet_types import HEADER_SIZE, PacketType
 from uav_agent.mobility.records import OracleView
 from uav_agent.radio.ledger import IN_FLIGHT, PacketLedger
-from uav_agent.sitl.node_driver import mask_entry
 
 log = logging.getLogger(__name__)
 
@@ -409,35 +410,14 @@ class SwarmEngine:
             self._take_snapshot(t)
 
     def _take_snapshot(self, t: float) -> None:
-        routes: dict[str, list[int]] = {}
-        pipes: dict[str, list[int]] = {}
-        for a in self.agents:
-            if not self.alive[a.node_id]:
-                continue
-            route = a.routing.active_route(a.node_id)
-            if route:
-                routes[str(a.node_id)] = list(route)
-                pipe = a.routing.pipe_nodes(a.node_id)
-                if pipe:
-                    pipes[str(a.node_id)] = list(pipe)
-        masks = []
-        for k, node in enumerate(self.nodes):
-            m = node.routing.mask(t) if self.alive[k] else None
-            if m is not None:
-                masks.append(mask_entry(m, self.params.mask_half_cells))
-        self.snapshot = {
-            "t": t,
-            "positions": {
-                str(k): [float(self.positions[k, 0]), float(self.positions[k, 1])]
-                for k in range(self.n + 1)
-                if self.alive[k]
-            },
-            "routes": routes,
-            "pipes": pipes,
-            "masks": masks,
-            "targets": [[float(e), float(n)] for e, n in self.scenario.target_positions],
-            "cell_m": float(self.params.grid.cell_m),
-        }
+        alive = [k for k in range(self.n + 1) if self.alive[k]]
+        self.snapshot = assemble_snapshot(
+            t,
+            {k: route_map_part(self.nodes[k], t) for k in alive},
+            {k: (float(self.positions[k, 0]), float(self.positions[k, 1])) for k in alive},
+            self.scenario.target_positions,
+            self.params.grid.cell_m,
+        )
 
     def _drain(self, i: int) -> None:
         """Carry agent i's commands to its autopilot and keep its records."""

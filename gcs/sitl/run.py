@@ -47,6 +47,7 @@ from gcs.engine.world import World, airframe_params, battery_params, draw_world,
 from gcs.metrics import SwarmMetricsRecorder
 from gcs.metrics.routing import routing_metrics
 from gcs.results.atomic import atomic_write_text
+from gcs.results.snapshot import assemble_snapshot
 from gcs.simulate import write_run
 from gcs.sitl.children import Children
 from gcs.sitl.monitor_thread import BackgroundMonitor
@@ -104,7 +105,6 @@ class SitlOptions:
 @dataclass(slots=True)
 class _Uav:
     node: int
-    port: int
     live: bool = True
     failed_at: float | None = None
     reason: str | None = None
@@ -218,7 +218,6 @@ class _Runner:
         self.sent: dict[int, int] = dict.fromkeys(range(self.n + 1), 0)
         """Each node's frames sent so far, from its latest acknowledgement."""
         self.bs_holdback = Holdback()
-        self.last_backlog: dict[int, int] = {}
         self.generated: dict[int, int] = {}
         self.routes_up: set[int] = set()
         self.t = 0.0
@@ -226,7 +225,7 @@ class _Runner:
         self.snap_at = 0.5 * (self.window[0] + self.window[1])
         """When the route map is drawn: each agent snapshots its part at its first STEP here."""
         self.bs_snapshot: dict[str, Any] | None = None
-        self.snap_positions: dict[str, list[float]] | None = None
+        self.snap_positions: dict[int, tuple[float, float]] | None = None
         """The vehicles' true positions at the snapshot (the monitor's ground truth)."""
 
     # --- start ------------------------------------------------------------------------------
@@ -311,7 +310,7 @@ class _Runner:
         self.fw_addr = ("127.0.0.1", int(info["lockstep_port"]))
         for node in sysids:
             port = ports[node - 1]
-            self.uavs[node] = _Uav(node, port)
+            self.uavs[node] = _Uav(node)
             argv = [
                 sys.executable,
                 "-m",
@@ -475,11 +474,7 @@ class _Runner:
             self._rounds(PhaseKind.STEP, t)
             if self.bs_snapshot is None and t >= self.snap_at:
                 self.bs_snapshot = self.bs_driver.snapshot(t)
-                pos = self._positions()
-                self.snap_positions = {
-                    str(k): [float(pos[k, 0]), float(pos[k, 1])]
-                    for k in [BS_ID, *(u.node for u in self.uavs.values() if u.live)]
-                }
+                self.snap_positions = self._live_positions()
             if k % sample_every == 0:
                 self._sample(t)
             if self.on_progress is not None:
@@ -511,11 +506,10 @@ class _Runner:
             return
         acks = self._phase(PhaseKind.DATA, tf)
         backlog = {k: a.backlog for k, a in acks.items() if a.backlog > 0}
-        alive = [BS_ID, *(u.node for u in self.uavs.values() if u.live)]
         shares = shares_by_node(
             backlog,
             self._positions() if backlog else np.zeros((0, 2)),
-            alive,
+            self._live_nodes(),
             self.params.radio_range_m,
             self.params.radio,
         )
@@ -539,7 +533,7 @@ class _Runner:
         senders = [k for k, a in acks.items() if a.control_broadcast]
         if senders:
             pos = self._positions()
-            live = np.asarray([BS_ID, *(u.node for u in self.uavs.values() if u.live)])
+            live = np.asarray(self._live_nodes())
             r = self.params.radio_range_m + 1.0
             for k in senders:
                 d = pos[live] - pos[k]
@@ -656,6 +650,14 @@ class _Runner:
         pos[1:] = np.where(np.isnan(heard), self.world.launch, heard)
         return pos
 
+    def _live_nodes(self) -> list[int]:
+        """The BS and every live UAV, in node order."""
+        return [BS_ID, *(u.node for u in self.uavs.values() if u.live)]
+
+    def _live_positions(self) -> dict[int, tuple[float, float]]:
+        pos = self._positions()
+        return {k: (float(pos[k, 0]), float(pos[k, 1])) for k in self._live_nodes()}
+
     def _alive(self) -> np.ndarray[Any, np.dtype[np.bool_]]:
         return np.asarray([self.uavs[k].live for k in range(1, self.n + 1)], dtype=np.bool_)
 
@@ -738,7 +740,7 @@ class _Runner:
             for key, v in self.monitor.counters.items():
                 counters[f"monitor_{key}"] = counters.get(f"monitor_{key}", 0) + v
         self.counters = counters
-        failures = {u.node: u.failed_at for u in self.uavs.values() if u.failed_at is not None}
+        failures = {u.node: t for u in self.uavs.values() if (t := u.failed_at) is not None}
         self.records.sort(key=lambda r: (r.time_s, r.node_id))
         routing = routing_metrics(
             self.records,
@@ -747,7 +749,7 @@ class _Runner:
             self.window,
             self.n + 1,
             self.t,
-            failures={k: v for k, v in failures.items() if v is not None},
+            failures=failures,
         )
         result = EngineResult(
             self.o.seed,
@@ -756,7 +758,7 @@ class _Runner:
             counters,
             partial,
             self.t,
-            {k: v for k, v in failures.items() if v is not None},
+            failures,
             routing.flows,
             self._snapshot(),
             ledger,
@@ -793,31 +795,10 @@ class _Runner:
             if u.failed_at is not None and u.failed_at <= taken:
                 continue
             parts[u.node] = part
-        if self.snap_positions is not None:
-            positions = dict(self.snap_positions)
-        else:
-            pos = self._positions()
-            positions = {str(k): [float(pos[k, 0]), float(pos[k, 1])] for k in parts}
-        # A route or pipe can name a node that died since its owner last heard of it.
-        routes = {
-            str(k): p["route"]
-            for k, p in sorted(parts.items())
-            if "route" in p and all(str(n) in positions for n in p["route"])
-        }
-        pipes = {
-            str(k): [n for n in p["pipe"] if str(n) in positions]
-            for k, p in sorted(parts.items())
-            if "pipe" in p
-        }
-        return {
-            "t": float(bs["t"]),
-            "positions": positions,
-            "routes": routes,
-            "pipes": {k: v for k, v in pipes.items() if v},
-            "masks": [p["mask"] for _, p in sorted(parts.items()) if "mask" in p],
-            "targets": [[float(e), float(n)] for e, n in self.s.target_positions],
-            "cell_m": float(self.params.grid.cell_m),
-        }
+        positions = self.snap_positions or self._live_positions()
+        return assemble_snapshot(
+            float(bs["t"]), parts, positions, self.s.target_positions, self.params.grid.cell_m
+        )
 
     def _collect_reports(self, timeout_s: float) -> None:
         assert self.sync is not None

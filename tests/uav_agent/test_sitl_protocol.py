@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from uav_agent.sitl.clock import LockstepClock
+from uav_agent.adapters.lockstep_clock import LockstepClock
 from uav_agent.sitl.protocol import Ack, Phase, PhaseKind, Report, SyncError
 
 PINNED_PHASE = bytes.fromhex(

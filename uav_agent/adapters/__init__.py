@@ -4,6 +4,8 @@
   (fw_sim or a real ArduPlane), as ``Telemetry`` in and ``GoTo`` / ``Loiter`` out.
 - :mod:`uav_agent.adapters.zenoh_mesh` and :mod:`uav_agent.adapters.mesh_envelope`: the
   emulated radio mesh between agent processes.
+- :mod:`uav_agent.adapters.zenoh_sync` and :mod:`uav_agent.adapters.lockstep_clock`: a
+  lockstep SITL run's phases over Zenoh, and the clock they set.
 
 Nothing is imported here, so loading one adapter never pulls in another's dependencies.
 """

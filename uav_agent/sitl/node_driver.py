@@ -27,28 +27,16 @@ from typing import Any
 from uav_agent.core.agent import UavAgent
 from uav_agent.core.io import Command, Frame, Record, Telemetry
 from uav_agent.core.mesh_node import MeshNode
+from uav_agent.core.route_map import route_map_part
 from uav_agent.core.sensor import TargetSensor
 from uav_agent.mesh.data_burst import DataBurstPacket
-from uav_agent.mesh.hello import MaskAnnouncement
 from uav_agent.mesh.packet_types import HEADER_SIZE, MAGIC, PacketType, WireFormatError
 from uav_agent.mesh.routing_packets import LinkAck
-from uav_agent.mobility.mask import MaskOrientation
 from uav_agent.radio.layer import Transmission
 from uav_agent.radio.ledger import IN_FLIGHT, PacketLedger
 from uav_agent.sitl.protocol import Phase, PhaseKind
 
 log = logging.getLogger(__name__)
-
-
-def mask_entry(mask: MaskAnnouncement, half_cells: tuple[int, int]) -> dict[str, Any]:
-    """A TC-Pipe mask as the route map draws it."""
-    orientation = "east-west" if mask.orientation == MaskOrientation.EAST_WEST else "north-south"
-    return {
-        "cell": list(mask.centre_cell),
-        "orientation": orientation,
-        "half_long": half_cells[0],
-        "half_short": half_cells[1],
-    }
 
 
 ACK_AFTER_PHASES = 2
@@ -214,23 +202,8 @@ class NodeDriver:
         return self.node.records()
 
     def snapshot(self, now: float) -> dict[str, Any]:
-        """What this node contributes to the route map: its flow's route and pipe, its
-        TC-Pipe mask, and where it is (plain data; see ``gcs.results.routing_plots``)."""
-        node = self.node
-        out: dict[str, Any] = {"t": now}
-        own = node.own_state()
-        if own is not None:
-            out["position"] = [float(own.position[0]), float(own.position[1])]
-        route = node.routing.active_route(node.node_id)
-        if route:
-            out["route"] = list(route)
-            pipe = node.routing.pipe_nodes(node.node_id)
-            if pipe:
-                out["pipe"] = list(pipe)
-        mask = node.routing.mask(now)
-        if mask is not None:
-            out["mask"] = mask_entry(mask, node.params.mask_half_cells)
-        return out
+        """This node's part of the route map at ``now`` (``uav_agent.core.route_map``)."""
+        return {"t": now, **route_map_part(self.node, now)}
 
     def stop(self, now: float) -> None:
         """The node dies now: its radio loses what it held, unacknowledged bursts included."""

@@ -87,17 +87,6 @@ def _int(obj: dict[str, Any], name: str, what: str) -> int:
     return value
 
 
-def _float(obj: dict[str, Any], name: str, what: str) -> float:
-    value = obj.get(name)
-    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
-        raise SyncError(f"{what}.{name}: expected a finite number, got {value!r}")
-    return float(value)
-
-
-def _dumps(obj: dict[str, Any]) -> bytes:
-    return json.dumps(obj, separators=(",", ":")).encode()
-
-
 _KINDS = tuple(PhaseKind)
 _PHASE_HEAD = struct.Struct(">2sBBIdHHH")
 _SHARE = struct.Struct(">Hf")
