@@ -24,7 +24,7 @@ import math
 from collections import Counter
 from collections.abc import Callable
 from types import TracebackType
-from typing import Self, TypeAlias
+from typing import Any, Self, TypeAlias
 
 import zenoh
 
@@ -80,6 +80,14 @@ def open_router(listen: str = DEFAULT_ENDPOINT) -> zenoh.Session:
 def _release(release: Callable[[], object]) -> None:
     """Call a Zenoh ``undeclare`` or ``close``: their stubs are unannotated (untyped)."""
     release()
+
+
+def undeclare(entity: zenoh.Subscriber[Any] | zenoh.Publisher) -> None:
+    """Undeclare a subscriber or publisher; a session already closing is not an error."""
+    try:
+        _release(entity.undeclare)
+    except zenoh.ZError as err:
+        log.debug("undeclare failed: %s", err)
 
 
 def close_session(session: zenoh.Session) -> None:
@@ -332,10 +340,7 @@ class ZenohMesh:
         return self._pub
 
     def _undeclare(self, entity: _Subscriber | zenoh.Publisher) -> None:
-        try:
-            _release(entity.undeclare)
-        except zenoh.ZError as err:
-            log.debug("node %d: undeclare failed: %s", self.node_id, err)
+        undeclare(entity)
 
     def _check_open(self) -> None:
         if self._closed:

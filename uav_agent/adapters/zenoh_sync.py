@@ -20,10 +20,12 @@ import logging
 import queue
 import time
 from collections import Counter
-from typing import TypeAlias
+from collections.abc import Callable
+from typing import TypeAlias, TypeVar
 
 import zenoh
 
+from uav_agent.adapters.zenoh_mesh import undeclare
 from uav_agent.sitl.protocol import (
     DEFAULT_PREFIX,
     Ack,
@@ -39,6 +41,7 @@ log = logging.getLogger(__name__)
 
 _Subscriber: TypeAlias = "zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]]"
 CAPACITY = 65536
+T = TypeVar("T")
 _BLOCK = zenoh.CongestionControl.BLOCK  # a lost phase or ack would stall or skew the run
 
 
@@ -57,24 +60,26 @@ class _Inbox:
             for key in keys
         ]
 
-    def get(self, timeout_s: float) -> bytes | None:
-        try:
-            return self._queue.get(timeout=max(0.0, timeout_s))
-        except queue.Empty:
-            return None
+    def next(
+        self, timeout_s: float, decode: Callable[[bytes], T], counters: Counter[str], bad: str
+    ) -> T | None:
+        """The next sample that decodes, or None after ``timeout_s`` wall seconds; one that
+        does not is counted under ``bad``, logged and dropped."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                data = self._queue.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                return None
+            try:
+                return decode(data)
+            except SyncError as err:
+                counters[bad] += 1
+                log.warning("dropped a bad run-control message: %s", err)
 
     def undeclare(self) -> None:
         for sub in self._subs:
-            _release(sub)
-
-
-def _release(entity: object) -> None:
-    undeclare = getattr(entity, "undeclare", None)
-    if undeclare is not None:
-        try:
-            undeclare()
-        except zenoh.ZError as err:  # the session may be closing already
-            log.debug("undeclare failed: %s", err)
+            undeclare(sub)
 
 
 class SyncClient:
@@ -93,16 +98,7 @@ class SyncClient:
 
     def next_phase(self, timeout_s: float) -> Phase | None:
         """The next well-formed phase command, or None after ``timeout_s`` wall seconds."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            data = self._phases.get(deadline - time.monotonic())
-            if data is None:
-                return None
-            try:
-                return Phase.decode(data)
-            except SyncError as err:
-                self.counters["phases_bad"] += 1
-                log.warning("node %d: dropped a bad phase command: %s", self.node_id, err)
+        return self._phases.next(timeout_s, Phase.decode, self.counters, "phases_bad")
 
     def ack(self, ack: Ack) -> None:
         self._ack.put(ack.encode())
@@ -111,8 +107,9 @@ class SyncClient:
         self._monitor.put(report.encode())
 
     def close(self) -> None:
-        for entity in (self._phases, self._ack, self._monitor):
-            _release(entity)
+        self._phases.undeclare()
+        undeclare(self._ack)
+        undeclare(self._monitor)
 
 
 class SyncServer:
@@ -139,16 +136,7 @@ class SyncServer:
 
     def recv_ack(self, timeout_s: float) -> Ack | None:
         """The next well-formed acknowledgement, or None after ``timeout_s`` wall seconds."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            data = self._acks.get(deadline - time.monotonic())
-            if data is None:
-                return None
-            try:
-                return Ack.decode(data)
-            except SyncError as err:
-                self.counters["acks_bad"] += 1
-                log.warning("dropped a bad acknowledgement: %s", err)
+        return self._acks.next(timeout_s, Ack.decode, self.counters, "acks_bad")
 
     def reports(self) -> list[Report]:
         """Every report received so far (bad ones counted and dropped)."""
@@ -164,5 +152,6 @@ class SyncServer:
                 log.warning("dropped a bad monitor report: %s", err)
 
     def close(self) -> None:
-        for entity in (self._phase, self._acks, self._reports):
-            _release(entity)
+        self._acks.undeclare()
+        undeclare(self._phase)
+        undeclare(self._reports)
