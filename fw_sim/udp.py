@@ -138,17 +138,7 @@ class UdpHost:
             events = self.selector.select(timeout=delay if delay is not None else 0.1)
             for key, _ in events:
                 k = key.data
-                sock = self.sockets[k]
-                ep = sim.endpoints[k]
-                for _ in range(64):  # bounded: a flood cannot starve the other vehicles
-                    try:
-                        data, peer = sock.recvfrom(65535)
-                    except (BlockingIOError, InterruptedError):
-                        break
-                    except OSError as exc:
-                        log.debug("recv failed: %s", exc)
-                        break
-                    ep.receive_datagram(data, peer, sim.time)
+                self._receive(k, 64)  # bounded: a flood cannot starve the other vehicles
                 self._flush(k, sim.time)
 
     # --- lockstep --------------------------------------------------------------------------
