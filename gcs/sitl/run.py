@@ -218,6 +218,7 @@ class _Runner:
         self.sent: dict[int, int] = dict.fromkeys(range(self.n + 1), 0)
         """Each node's frames sent so far, from its latest acknowledgement."""
         self.bs_holdback = Holdback()
+        self._pos_cache: tuple[float, np.ndarray[Any, np.dtype[np.float64]]] | None = None
         self.generated: dict[int, int] = {}
         self.routes_up: set[int] = set()
         self.t = 0.0
@@ -642,12 +643,17 @@ class _Runner:
     # --- truth, failures --------------------------------------------------------------------
 
     def _positions(self) -> np.ndarray[Any, np.dtype[np.float64]]:
+        """Every node's true position at the current tick (row 0 the BS), read from the
+        monitor once per tick: the vehicles do not move between two steps."""
+        if self._pos_cache is not None and self._pos_cache[0] == self.t:
+            return self._pos_cache[1]
         assert self.monitor is not None
         pos = np.zeros((self.n + 1, 2))
         pos[0] = self.params.bs_position
         heard = self.monitor.positions_at(self.t, list(range(1, self.n + 1)))
         # Before its first report a vehicle is where the layout launched it.
         pos[1:] = np.where(np.isnan(heard), self.world.launch, heard)
+        self._pos_cache = (self.t, pos)
         return pos
 
     def _live_nodes(self) -> list[int]:
