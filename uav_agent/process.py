@@ -48,6 +48,7 @@ from uav_agent.config import Scenario
 from uav_agent.core.agent import UavAgent
 from uav_agent.core.io import Frame, Record, Telemetry
 from uav_agent.core.params import agent_params_from_scenario
+from uav_agent.core.seeds import node_seeds
 from uav_agent.core.sensor import TargetSensor
 from uav_agent.sitl.holdback import Holdback
 from uav_agent.sitl.node_driver import NodeDriver
@@ -64,14 +65,11 @@ MAX_SLEEP_S = 0.05
 
 
 def agent_rng(seed: int, node_id: int, uavs: int) -> np.random.Generator:
-    """Node ``node_id``'s generator, drawn as the in-process engine draws it for ``seed``.
-
-    The engine spawns ``uavs + 2`` children of ``SeedSequence(seed)``: the world, the BS,
-    then UAV 1..n. A node id beyond ``uavs`` gets a child keyed by its id instead.
-    """
-    seq = np.random.SeedSequence(seed)
+    """Node ``node_id``'s generator, drawn as the in-process engine draws it for ``seed``
+    (:func:`uav_agent.core.seeds.node_seeds`). A node id beyond ``uavs`` gets a child keyed
+    by its id instead."""
     if 1 <= node_id <= uavs:
-        return np.random.default_rng(seq.spawn(uavs + 2)[node_id + 1])
+        return np.random.default_rng(node_seeds(seed, uavs)[2][node_id - 1])
     return np.random.default_rng(np.random.SeedSequence([seed, node_id]))
 
 

@@ -35,7 +35,7 @@ from fw_sim.geo import GeoFrame
 from fw_sim.model.fleet import Fleet
 from gcs.engine.channel import DataChannel
 from gcs.engine.radio import RangeGate
-from gcs.engine.world import airframe_params, battery_params, draw_world, node_seeds
+from gcs.engine.world import airframe_params, battery_params, draw_world
 from gcs.metrics import SeedMetrics, SwarmMetricsRecorder
 from gcs.metrics.routing import FlowRow, routing_metrics
 from gcs.results.snapshot import assemble_snapshot
@@ -46,6 +46,7 @@ from uav_agent.core.io import Frame, GoTo, Loiter, Record, Telemetry
 from uav_agent.core.mesh_node import MeshNode
 from uav_agent.core.params import AgentParams, agent_params_from_scenario
 from uav_agent.core.route_map import route_map_part
+from uav_agent.core.seeds import node_seeds
 from uav_agent.core.sensor import TargetSensor
 from uav_agent.mesh.packet_types import HEADER_SIZE, PacketType
 from uav_agent.mobility.records import OracleView

@@ -25,14 +25,6 @@ class World:
     """UAV node id (1..n) -> the time it fails, seconds."""
 
 
-def node_seeds(
-    seed: int, uavs: int
-) -> tuple[np.random.SeedSequence, np.random.SeedSequence, list[np.random.SeedSequence]]:
-    """The run's seed sequences: the world's, the BS's, then UAV 1..n's."""
-    world_seq, bs_seq, *agent_seqs = np.random.SeedSequence(seed).spawn(uavs + 2)
-    return world_seq, bs_seq, agent_seqs
-
-
 def draw_world(s: Scenario, world: np.random.Generator) -> World:
     n = s.swarm.uavs
     cx, cy = s.swarm.launch_center_m

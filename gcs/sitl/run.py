@@ -43,7 +43,7 @@ import numpy as np
 from fw_sim.geo import GeoFrame
 from gcs.engine.channel import shares_by_node
 from gcs.engine.swarm import EngineResult
-from gcs.engine.world import World, airframe_params, battery_params, draw_world, node_seeds
+from gcs.engine.world import World, airframe_params, battery_params, draw_world
 from gcs.metrics import SwarmMetricsRecorder
 from gcs.metrics.routing import routing_metrics
 from gcs.results.atomic import atomic_write_text
@@ -58,6 +58,7 @@ from uav_agent.config import Scenario, dump_scenario_yaml
 from uav_agent.core.base_station import BaseStation
 from uav_agent.core.io import Record
 from uav_agent.core.params import agent_params_from_scenario
+from uav_agent.core.seeds import node_seeds
 from uav_agent.radio.ledger import PacketLedger
 from uav_agent.sitl.holdback import Holdback
 from uav_agent.sitl.node_driver import NodeDriver

@@ -209,7 +209,8 @@ def test_scenario_failures_stop_the_drawn_agent_and_vehicle_at_their_time(tmp_pa
     # Stopped at the first tick at or after its drawn time, which is the engine's draw.
     import numpy as np
 
-    from gcs.engine.world import draw_world, node_seeds
+    from gcs.engine.world import draw_world
+    from uav_agent.core.seeds import node_seeds
 
     world_seq, _, _ = node_seeds(1, 5)
     drawn = draw_world(scenario, np.random.default_rng(world_seq)).failures
