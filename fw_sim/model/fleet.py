@@ -12,6 +12,7 @@ steps that fit, so a run is reproducible whatever the caller's timing.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
@@ -31,6 +32,36 @@ class Guidance(IntEnum):
     WINGS_LEVEL = 0
     TRACK = 1
     LOITER = 2
+
+
+_WINGS_LEVEL = int(Guidance.WINGS_LEVEL)
+_TRACK = int(Guidance.TRACK)
+_LOITER = int(Guidance.LOITER)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _LawMasks:
+    """Which planes fly which law, for one content of ``Fleet.law``."""
+
+    track: BoolArray
+    loiter: BoolArray
+    any_track: bool
+    any_loiter: bool
+    all_track: bool
+    all_loiter: bool
+
+    @classmethod
+    def of(cls, law: IntArray) -> _LawMasks:
+        track = law == _TRACK
+        loiter = law == _LOITER
+        return cls(
+            track,
+            loiter,
+            bool(track.any()),
+            bool(loiter.any()),
+            bool(track.all()),
+            bool(loiter.all()),
+        )
 
 
 class Fleet:
@@ -92,6 +123,12 @@ class Fleet:
         self.passed_target = np.zeros(n, dtype=np.bool_)
         self.loiter_angle = np.zeros(n)  # radians flown around the circle, in its direction
         self.distance_flown = np.zeros(n)
+        # Caches of what only changes on a new command or parameter, keyed by the content of
+        # the arrays they derive from (see _law_masks and _l1_gains).
+        self._law_key = b""
+        self._laws = _LawMasks.of(self.law)
+        self._gains_key = b""
+        self._gains = guidance.l1_gains(self.l1_period, self.l1_damping)
 
     @property
     def time(self) -> float:
@@ -99,11 +136,15 @@ class Fleet:
 
     # --- guidance setters, used by the autopilot logic -------------------------------------
 
+    # The setters run at every new target of every plane: they store and compare plain ints
+    # and Python floats, which numpy handles several times faster than IntEnum members or its
+    # own scalars (``law[i] != Guidance.LOITER`` alone costs microseconds).
+
     def set_wings_level(self, i: int) -> None:
-        self.law[i] = Guidance.WINGS_LEVEL
+        self.law[i] = _WINGS_LEVEL
 
     def set_track(self, i: int, a: tuple[float, float], b: tuple[float, float]) -> None:
-        self.law[i] = Guidance.TRACK
+        self.law[i] = _TRACK
         self.ae[i], self.an[i] = a
         self.be[i], self.bn[i] = b
         self._refresh_target(i)
@@ -113,9 +154,9 @@ class Fleet:
     ) -> None:
         if radius <= 0:
             raise ValueError(f"loiter radius must be positive, got {radius}")
-        if self.law[i] != Guidance.LOITER or (self.be[i], self.bn[i]) != centre:
+        if self.law.item(i) != _LOITER or (self.be.item(i), self.bn.item(i)) != centre:
             self.loiter_angle[i] = 0.0
-        self.law[i] = Guidance.LOITER
+        self.law[i] = _LOITER
         self.be[i], self.bn[i] = centre
         self.radius[i] = radius
         self.direction[i] = 1.0 if clockwise else -1.0
@@ -127,7 +168,9 @@ class Fleet:
         self._next_fail = -math.inf
 
     def _refresh_target(self, i: int) -> None:
-        self.dist_to_target[i] = math.hypot(self.be[i] - self.east[i], self.bn[i] - self.north[i])
+        self.dist_to_target[i] = math.hypot(
+            self.be.item(i) - self.east.item(i), self.bn.item(i) - self.north.item(i)
+        )
         self.passed_target[i] = False
 
     # --- stepping ---------------------------------------------------------------------------
@@ -149,6 +192,7 @@ class Fleet:
             self.alive &= now < self.fail_time
         moving = self.flying & self.alive
         all_moving = bool(moving.all())
+        laws = self._law_masks()
 
         heading = self.heading
         speed = self.speed
@@ -156,56 +200,24 @@ class Fleet:
         cos_h = np.cos(heading)
         ve = speed * sin_h
         vn = speed * cos_h
-        law = self.law
-        is_track = law == Guidance.TRACK
-        is_loiter = law == Guidance.LOITER
-        lat = np.zeros(self.count)
-        xtrack = np.zeros(self.count)
-        # Evaluate a law only when some plane flies it: most runs use one law throughout.
-        if is_track.any():
-            lat_t, xt_t = guidance.track(
-                self.east,
-                self.north,
-                ve,
-                vn,
-                self.ae,
-                self.an,
-                self.be,
-                self.bn,
-                self.l1_period,
-                self.l1_damping,
-            )
-            lat = np.where(is_track, lat_t, lat)
-            xtrack = np.where(is_track, xt_t, xtrack)
-        if is_loiter.any():
-            lat_l, xt_l = guidance.loiter(
-                self.east,
-                self.north,
-                ve,
-                vn,
-                self.be,
-                self.bn,
-                self.radius,
-                self.direction,
-                self.l1_period,
-                self.l1_damping,
-            )
-            lat = np.where(is_loiter, lat_l, lat)
-            xtrack = np.where(is_loiter, xt_l, xtrack)
+        lat, xtrack = self._lateral_demand(laws, ve, vn)
         if not all_moving:
             lat = np.where(moving, lat, 0.0)
         self.lat_acc = lat
         self.xtrack_error = xtrack
 
         # Coordinated turn: the bank follows the demand within the roll rate and bank limits.
+        # (ndarray.clip is np.clip without its wrapper's overhead; not minimum(maximum()),
+        # which can differ from it in the sign of a zero.)
         max_bank = self.max_bank
-        bank_cmd = np.clip(np.arctan(lat * (1.0 / STANDARD_GRAVITY)), -max_bank, max_bank)
+        min_bank = -max_bank
+        bank_cmd = np.arctan(lat * (1.0 / STANDARD_GRAVITY)).clip(min_bank, max_bank)
         max_roll = math.radians(self.airframe.roll_rate_deg_s) * dt
-        bank = np.clip(
-            self.bank + np.clip(bank_cmd - self.bank, -max_roll, max_roll), -max_bank, max_bank
+        bank = (self.bank + (bank_cmd - self.bank).clip(-max_roll, max_roll)).clip(
+            min_bank, max_bank
         )
         accel = self.airframe.speed_accel * dt
-        new_speed = speed + np.clip(self.speed_target - speed, -accel, accel)
+        new_speed = speed + (self.speed_target - speed).clip(-accel, accel)
         if not all_moving:
             bank = np.where(moving, bank, 0.0)
             new_speed = np.where(moving, new_speed, np.where(self.flying, speed, 0.0))
@@ -227,22 +239,24 @@ class Fleet:
         self.distance_flown += step_len
 
         climb_max = self.airframe.climb_rate * dt
-        climb = np.clip(self.alt_target - self.alt, -climb_max, climb_max)
+        climb = (self.alt_target - self.alt).clip(-climb_max, climb_max)
         if not all_moving:
             climb = np.where(moving, climb, 0.0)
         self.climb = climb * (1.0 / dt)
         self.alt = self.alt + climb
 
         # Loiter progress counts only the angle flown in the circle's own direction.
-        if is_loiter.any():
+        if laws.any_loiter:
             turned = np.maximum(yaw_rate * self.direction, 0.0) * dt
-            self.loiter_angle += np.where(is_loiter & moving, turned, 0.0)
+            if not (all_moving and laws.all_loiter):
+                turned = np.where(laws.loiter & moving, turned, 0.0)
+            self.loiter_angle += turned
         de = self.be - self.east
         dn = self.bn - self.north
         self.dist_to_target = np.hypot(de, dn)
         # Past the line through B perpendicular to A -> B (ArduPilot's finish line).
-        if is_track.any():
-            self.passed_target = is_track & (
+        if laws.any_track:
+            self.passed_target = laws.track & (
                 (-de) * (self.be - self.ae) + (-dn) * (self.bn - self.an) >= 0.0
             )
         else:
@@ -258,6 +272,67 @@ class Fleet:
         self.battery = np.maximum(self.battery - drain * dt, 0.0)
         if (self.battery <= 0.0).any():
             self.alive &= self.battery > 0.0
+
+    def _lateral_demand(
+        self, laws: _LawMasks, ve: FloatArray, vn: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Lateral acceleration demand and cross-track error of every plane, by its law."""
+        # Evaluate a law only when some plane flies it: most runs use one law throughout (the
+        # swarm engine's planes all loiter), and then its result is taken as it is.
+        lat: FloatArray | None = None
+        xtrack: FloatArray | None = None
+        if laws.any_track:
+            lat_t, xt_t = guidance.track_with(
+                self._l1_gains(),
+                self.east,
+                self.north,
+                ve,
+                vn,
+                self.ae,
+                self.an,
+                self.be,
+                self.bn,
+            )
+            if laws.all_track:
+                return lat_t, xt_t
+            lat = np.where(laws.track, lat_t, 0.0)
+            xtrack = np.where(laws.track, xt_t, 0.0)
+        if laws.any_loiter:
+            lat_l, xt_l = guidance.loiter_with(
+                self._l1_gains(),
+                self.east,
+                self.north,
+                ve,
+                vn,
+                self.be,
+                self.bn,
+                self.radius,
+                self.direction,
+            )
+            if laws.all_loiter:
+                return lat_l, xt_l
+            lat = np.where(laws.loiter, lat_l, 0.0 if lat is None else lat)
+            xtrack = np.where(laws.loiter, xt_l, 0.0 if xtrack is None else xtrack)
+        if lat is None or xtrack is None:
+            return np.zeros(self.count), np.zeros(self.count)
+        return lat, xtrack
+
+    def _law_masks(self) -> _LawMasks:
+        # The laws change only on a new command, not at every step: the masks are rebuilt only
+        # when the array's content does (compared as bytes, which costs far less than a mask).
+        key = self.law.tobytes()
+        if key != self._law_key:
+            self._law_key = key
+            self._laws = _LawMasks.of(self.law)
+        return self._laws
+
+    def _l1_gains(self) -> guidance.L1Gains:
+        # Parameter changes write the tuning arrays in place, so their content is the key.
+        key = self.l1_period.tobytes() + self.l1_damping.tobytes()
+        if key != self._gains_key:
+            self._gains_key = key
+            self._gains = guidance.l1_gains(self.l1_period, self.l1_damping)
+        return self._gains
 
     def _any_fail_due(self, now: float) -> bool:
         # The earliest pending failure is cached so the common case costs one comparison.

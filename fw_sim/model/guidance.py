@@ -5,9 +5,16 @@ capture of A when behind it and the return to B when overshot), ``loiter`` holds
 given radius and direction. Both return a lateral acceleration demand in m/s^2, positive to the
 right (clockwise). Vectors are (east, north); ArduPilot's cross product a % b on (north, east)
 vectors equals ``_cross`` below on (east, north) components.
+
+The gains depend only on each plane's tuning (period, damping), not on its state: ``l1_gains``
+computes them once, and ``track_with`` / ``loiter_with`` take them, so that a caller stepping
+many times (``Fleet``) computes them again only when the tuning changes. ``track`` and
+``loiter`` are the same laws with the gains computed on the spot.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -18,8 +25,38 @@ _NU_LIMIT = 1.5708
 _MIN_L1 = 0.1
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class L1Gains:
+    """Per-plane constants of the L1 laws, from the period and damping of each plane."""
+
+    look_ahead: FloatArray
+    """L1 distance per m/s of speed, seconds: damping * period / pi."""
+    k_l1: FloatArray
+    """Lateral acceleration gain, 4 damping^2."""
+    kx: FloatArray
+    """Loiter: radial position gain, omega^2 with omega = 2 pi / period."""
+    kv: FloatArray
+    """Loiter: radial velocity gain, 2 damping omega."""
+
+
+def l1_gains(period: FloatArray, damping: FloatArray) -> L1Gains:
+    """The gains of planes with these L1 periods (s) and damping ratios."""
+    omega = 2.0 * np.pi / period
+    return L1Gains(
+        look_ahead=0.3183099 * damping * period,
+        k_l1=4.0 * damping * damping,
+        kx=omega * omega,
+        kv=2.0 * damping * omega,
+    )
+
+
 def _cross(ae: FloatArray, an: FloatArray, be: FloatArray, bn: FloatArray) -> FloatArray:
     result: FloatArray = an * be - ae * bn
+    return result
+
+
+def _l1(gains: L1Gains, speed: FloatArray) -> FloatArray:
+    result: FloatArray = np.maximum(gains.look_ahead * speed, _MIN_L1)
     return result
 
 
@@ -42,9 +79,23 @@ def track(
     damping: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
     """Lateral acceleration to fly the segment A -> B; also the signed cross-track error (m)."""
+    return track_with(l1_gains(period, damping), pe, pn, ve, vn, ae, an, be, bn)
+
+
+def track_with(
+    gains: L1Gains,
+    pe: FloatArray,
+    pn: FloatArray,
+    ve: FloatArray,
+    vn: FloatArray,
+    ae: FloatArray,
+    an: FloatArray,
+    be: FloatArray,
+    bn: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """``track`` with the gains given."""
     speed = np.hypot(ve, vn)
-    l1 = l1_distance(speed, period, damping)
-    k_l1 = 4.0 * damping * damping
+    l1 = _l1(gains, speed)
 
     abe = be - ae
     abn = bn - an
@@ -68,7 +119,7 @@ def track(
     ltrack_vel = ve * ue + vn * un
     nu2 = np.arctan2(xtrack_vel, ltrack_vel)
     xtrack_err = _cross(a_air_e, a_air_n, ue, un)
-    sine_nu1 = np.clip(xtrack_err / np.maximum(l1, _MIN_L1), -0.7071, 0.7071)
+    sine_nu1 = (xtrack_err / np.maximum(l1, _MIN_L1)).clip(-0.7071, 0.7071)
     nu = np.arcsin(sine_nu1) + nu2
 
     # Behind A and farther than L1 from it: fly to A first.
@@ -84,9 +135,8 @@ def track(
     to_b_n = tbn / tb_len
     nu_b = np.arctan2(_cross(ve, vn, to_b_e, to_b_n), ve * to_b_e + vn * to_b_n)
 
-    nu = np.where(behind, nu_a, np.where(past & ~short, nu_b, nu))
-    nu = np.clip(nu, -_NU_LIMIT, _NU_LIMIT)
-    lat_acc: FloatArray = k_l1 * speed * speed / l1 * np.sin(nu)
+    nu = np.where(behind, nu_a, np.where(past & ~short, nu_b, nu)).clip(-_NU_LIMIT, _NU_LIMIT)
+    lat_acc: FloatArray = gains.k_l1 * speed * speed / l1 * np.sin(nu)
     return lat_acc, xtrack_err
 
 
@@ -106,31 +156,47 @@ def loiter(
 
     Also returns the radial error (distance from the centre minus the radius, metres).
     """
+    return loiter_with(l1_gains(period, damping), pe, pn, ve, vn, ce, cn, radius, direction)
+
+
+def loiter_with(
+    gains: L1Gains,
+    pe: FloatArray,
+    pn: FloatArray,
+    ve: FloatArray,
+    vn: FloatArray,
+    ce: FloatArray,
+    cn: FloatArray,
+    radius: FloatArray,
+    direction: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """``loiter`` with the gains given."""
     speed = np.hypot(ve, vn)
-    omega = 2.0 * np.pi / period
-    kx = omega * omega
-    kv = 2.0 * damping * omega
-    k_l1 = 4.0 * damping * damping
-    l1 = l1_distance(speed, period, damping)
+    l1 = _l1(gains, speed)
 
     a_air_e = pe - ce
     a_air_n = pn - cn
     dist = np.hypot(a_air_e, a_air_n)
     # At the very centre any radial direction will do: take the velocity's.
     at_centre = dist < 0.1
-    speed_safe = np.maximum(speed, 1e-9)
-    dist_safe = np.maximum(dist, 1e-9)
-    ua_e = np.where(at_centre, ve / speed_safe, a_air_e / dist_safe)
-    ua_n = np.where(at_centre, vn / speed_safe, a_air_n / dist_safe)
+    if at_centre.any():
+        speed_safe = np.maximum(speed, 1e-9)
+        dist_safe = np.maximum(dist, 1e-9)
+        ua_e = np.where(at_centre, ve / speed_safe, a_air_e / dist_safe)
+        ua_n = np.where(at_centre, vn / speed_safe, a_air_n / dist_safe)
+    else:
+        # Every distance is >= 0.1 (or NaN) here: a floor of 1e-9 would leave it as it is.
+        ua_e = a_air_e / dist
+        ua_n = a_air_n / dist
 
     xtrack_vel_cap = _cross(ua_e, ua_n, ve, vn)
-    ltrack_vel_cap = -(ve * ua_e + vn * ua_n)
-    nu = np.clip(np.arctan2(xtrack_vel_cap, ltrack_vel_cap), -_NU_LIMIT, _NU_LIMIT)
-    lat_acc_cap = k_l1 * speed * speed / l1 * np.sin(nu)
+    # The radial (outward) speed; the capture's along-track speed is its opposite.
+    xtrack_vel_circ = ve * ua_e + vn * ua_n
+    nu = np.arctan2(xtrack_vel_cap, -xtrack_vel_circ).clip(-_NU_LIMIT, _NU_LIMIT)
+    lat_acc_cap = gains.k_l1 * speed * speed / l1 * np.sin(nu)
 
-    xtrack_vel_circ = -ltrack_vel_cap
     xtrack_err_circ = dist - radius
-    pd = xtrack_err_circ * kx + xtrack_vel_circ * kv
+    pd = xtrack_err_circ * gains.kx + xtrack_vel_circ * gains.kv
     vel_tangent = xtrack_vel_cap * direction
     pd = np.where((speed < 0.1) | (vel_tangent < 0.0), np.maximum(pd, 0.0), pd)
     centripetal = vel_tangent * vel_tangent / np.maximum(0.5 * radius, radius + xtrack_err_circ)

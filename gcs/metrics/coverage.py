@@ -40,13 +40,22 @@ def cells_of(grid: Grid, positions: NDArray[np.float64]) -> NDArray[np.int64]:
 
     Cells are half-open like :meth:`Grid.cell_of`: the east and north edges are off the map.
     """
-    scaled = np.floor(positions / grid.cell_m)
+    return _flat_cells(positions, grid.cell_m, grid.nx, grid.ny)
+
+
+def _flat_cells(
+    positions: NDArray[np.float64], cell_m: float, nx: int, ny: int
+) -> NDArray[np.int64]:
+    scaled = np.floor(positions / cell_m)
     ix = scaled[:, 0]
     iy = scaled[:, 1]
-    on_map = (ix >= 0) & (ix < grid.nx) & (iy >= 0) & (iy < grid.ny)
+    on_map = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+    if on_map.all():  # the usual case, without the masked copies below
+        every: NDArray[np.int64] = iy.astype(np.int64) * nx + ix.astype(np.int64)
+        return every
     flat = np.full(len(positions), _OFF_MAP, dtype=np.int64)
     # Cast only on-map cells: far-off or non-finite floats have no meaningful int value.
-    flat[on_map] = iy[on_map].astype(np.int64) * grid.nx + ix[on_map].astype(np.int64)
+    flat[on_map] = iy[on_map].astype(np.int64) * nx + ix[on_map].astype(np.int64)
     return flat
 
 
@@ -55,7 +64,11 @@ class ScanCounter:
 
     def __init__(self, grid: Grid, n_uavs: int) -> None:
         self._grid = grid
-        n_cells = grid.nx * grid.ny
+        # Grid.nx and ny are computed properties: read them once, not at every sample.
+        self._cell_m = grid.cell_m
+        self._nx = grid.nx
+        self._ny = grid.ny
+        n_cells = self._nx * self._ny
         self._last_cell = np.full(n_uavs, _OFF_MAP, dtype=np.int64)
         self._run = np.zeros(n_cells, dtype=np.int64)
         self._window = np.zeros(n_cells, dtype=np.int64)
@@ -67,18 +80,19 @@ class ScanCounter:
     ) -> None:
         """Count the scans of one sample (``in_window``: whether its time is in the window)."""
         idx = np.flatnonzero(alive)
-        cell = cells_of(self._grid, positions[idx])
+        cell = _flat_cells(positions[idx], self._cell_m, self._nx, self._ny)
         entered = (cell != _OFF_MAP) & (cell != self._last_cell[idx])
         self._last_cell[idx] = cell
         scanned = cell[entered]
         if scanned.size == 0:
             return
-        hits = np.bincount(scanned, minlength=self._run.size)
-        self._run += hits
+        # A handful of scans per sample: add them in place rather than through a full-map
+        # bincount (np.add.at counts a cell entered twice twice).
+        np.add.at(self._run, scanned, 1)
         if in_window:
-            self._window += hits
+            np.add.at(self._window, scanned, 1)
         fresh = ~self._ever[scanned]
-        if np.any(fresh):
+        if fresh.any():
             # A cell entered by two UAVs at once appears twice in ``scanned``: count it once.
             self._ever[scanned] = True
             self._n_ever = int(np.count_nonzero(self._ever))

@@ -176,6 +176,6 @@ class SwarmMetricsRecorder:
             raise ValueError(f"positions must have shape ({self._n}, 2), got {pos.shape}")
         if live.shape != (self._n,) or live.dtype != np.bool_:
             raise ValueError(f"alive must be bool of shape ({self._n},), got {live.dtype}")
-        if not np.all(np.isfinite(pos[live])):
+        if not np.isfinite(pos[live]).all():
             raise ValueError(f"non-finite position of an alive UAV at t={t}")
         return pos, live

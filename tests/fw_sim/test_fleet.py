@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from fw_sim.model.fleet import Fleet
+from fw_sim.model import guidance
+from fw_sim.model.fleet import Fleet, Guidance
 from fw_sim.model.params import STANDARD_GRAVITY, AirframeParams, BatteryParams
 
 
@@ -141,3 +142,55 @@ def test_advance_to_runs_whole_steps_and_is_deterministic() -> None:
     b.advance_to(100.0)
     assert a.steps == b.steps == 2000
     assert np.array_equal(a.east, b.east) and np.array_equal(a.heading, b.heading)
+
+
+def _state(fleet: Fleet) -> tuple[np.ndarray, ...]:
+    return tuple(a.copy() for a in (fleet.east, fleet.north, fleet.heading, fleet.speed))
+
+
+def test_each_law_gives_what_guidance_asks_and_mixed_laws_do_not_leak() -> None:
+    # One plane per law, then every plane on one law: the step's demand is the law's own
+    # result, whatever the other planes fly (the step evaluates a law only for its planes).
+    fleet = flying_fleet([20.0, 25.0, 30.0])
+    fleet.set_wings_level(0)
+    fleet.set_track(1, (0.0, 0.0), (2000.0, 500.0))
+    fleet.set_loiter(2, (400.0, -300.0), 150.0, False)
+    for layout in ("mixed", "all loiter", "all track"):
+        if layout == "all loiter":
+            for i in range(3):
+                fleet.set_loiter(i, (100.0 * i, 200.0), 120.0, i != 1)
+        elif layout == "all track":
+            for i in range(3):
+                fleet.set_track(i, (0.0, 0.0), (-1500.0, 800.0 * i))
+        for _ in range(50):
+            e, n, h, v = _state(fleet)
+            ve, vn = v * np.sin(h), v * np.cos(h)
+            p, d = fleet.l1_period, fleet.l1_damping
+            lat_t, xt_t = guidance.track(e, n, ve, vn, fleet.ae, fleet.an, fleet.be, fleet.bn, p, d)
+            lat_l, xt_l = guidance.loiter(
+                e, n, ve, vn, fleet.be, fleet.bn, fleet.radius, fleet.direction, p, d
+            )
+            law = fleet.law.copy()
+            fleet.step()
+            expected = np.select([law == Guidance.TRACK, law == Guidance.LOITER], [lat_t, lat_l])
+            assert np.array_equal(fleet.lat_acc, expected), layout
+            expected = np.select([law == Guidance.TRACK, law == Guidance.LOITER], [xt_t, xt_l])
+            assert np.array_equal(fleet.xtrack_error, expected), layout
+
+
+def test_a_tuning_written_in_place_takes_effect_at_the_next_step() -> None:
+    # Parameter changes write l1_period / l1_damping element-wise (PARAM_SET): the step's
+    # cached gains must follow them at once.
+    fleet = flying_fleet([20.0, 20.0])
+    for i in range(2):
+        fleet.set_loiter(i, (500.0, 500.0), 100.0, True)
+    fleet.advance_to(20.0)
+    for period, damping in ((25.0, 0.75), (25.0, 0.9), (17.0, 0.6)):
+        fleet.l1_period[1] = period
+        fleet.l1_damping[1] = damping
+        e, n, h, v = _state(fleet)
+        ve, vn = v * np.sin(h), v * np.cos(h)
+        circle = (fleet.be, fleet.bn, fleet.radius, fleet.direction)
+        expected, _ = guidance.loiter(e, n, ve, vn, *circle, fleet.l1_period, fleet.l1_damping)
+        fleet.step()
+        assert np.array_equal(fleet.lat_acc, expected)
