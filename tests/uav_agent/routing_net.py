@@ -47,6 +47,15 @@ BS_ID = 0
 BS_POSITION: Vec2 = (3000.0, 200.0)
 
 
+def timer_checked(r: RoutingScheme) -> float:
+    """``r.get_timer()``, checked against the deadline recomputed from scratch (the scheme
+    keeps it between inputs)."""
+    t = r.get_timer()
+    if isinstance(r, ReactiveRouting):
+        assert t == r._next_deadline(), "kept routing deadline out of date"
+    return t
+
+
 class FakeNode:
     """What a routing scheme may read of its node: scripted state, real neighbour table."""
 
@@ -223,7 +232,7 @@ class RoutingNet:
 
     def _next_timer(self) -> float:
         return min(
-            (r.get_timer() for nid, r in self.routing.items() if self.nodes[nid].alive),
+            (timer_checked(r) for nid, r in self.routing.items() if self.nodes[nid].alive),
             default=math.inf,
         )
 

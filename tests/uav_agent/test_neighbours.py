@@ -8,6 +8,8 @@ import random
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from uav_agent.core.agent import UavAgent
 from uav_agent.core.base_station import BaseStation
@@ -374,6 +376,68 @@ def test_mobility_views_use_cell_centres_and_reception_time() -> None:
     assert views[0].predicted_position(4.25) == pytest.approx((2020.0, 500.0))
     assert views[1].next_waypoint is None and views[1].planned_position == (3000.0, 500.0)
     assert views[1].hop_count is None
+
+
+# --- kept values against a fresh scan ---------------------------------------------------
+
+table_ops = st.lists(
+    st.tuples(
+        st.sampled_from(["hello", "hello", "timer", "query"]),
+        st.integers(0, 6),  # node id (0: the table's own, ignored)
+        st.floats(0.0, 30.0).map(lambda t: round(t, 1)),  # now: repeats, and not in order
+        st.floats(0.0, 30.0).map(lambda t: round(t, 1)),  # the Hello's send time
+        st.one_of(st.none(), st.integers(0, 16)),  # hop count
+        st.integers(0, 4),  # BS sequence number
+    ),
+    max_size=60,
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(ops=table_ops)
+def test_kept_deadline_entries_and_views_match_a_fresh_scan(
+    ops: list[tuple[str, int, float, float, int | None, int]],
+) -> None:
+    """The table keeps its earliest deadline, entries and views between changes; whatever
+    the order of calls and times, they equal a scan of a plain model of the entries."""
+    table = NeighbourTable(0)
+    grid = Grid()
+    held: dict[int, tuple[Hello, float]] = {}  # id -> (Hello, heard at)
+    best_seq, raised_at = 0, -math.inf
+    for kind, nid, now, sent, hop, seq in ops:
+        if kind == "hello":
+            h = hello(nid, hop, t=sent, wp=(nid, 3) if nid % 2 else None, seq=seq)
+            old = held.get(nid)
+            if nid != 0 and (old is None or sent >= old[0].send_time_s):
+                held[nid] = (h, now)
+                if seq > best_seq:
+                    best_seq, raised_at = seq, now
+            table.on_hello(h, now)
+        elif kind == "timer":
+            gone = sorted(n for n, (_, at) in held.items() if at + 4.0 <= now)
+            for n in gone:
+                del held[n]
+            assert table.handle_timer(now) == tuple(gone)
+        live = [(n, held[n]) for n in sorted(held) if held[n][1] + 4.0 > now]
+        expiries = [at + 4.0 for _, at in held.values()]
+        assert table.get_timer() == (min(expiries) if expiries else None)
+        assert [(r.node_id, r.heard_at_s) for r in table.live(now)] == [
+            (n, at) for n, (_, at) in live
+        ]
+        views = table.mobility_views(now, grid)
+        assert [(v.node_id, v.fix_time_s, v.hop_count) for v in views] == [
+            (n, at, h.hop_count) for n, (h, at) in live
+        ]
+        assert views == tuple(rec.to_view(grid) for rec in table.live(now))
+        routed = [
+            (h.hop_count, n)
+            for n, (h, _) in live
+            if h.hop_count is not None and h.hop_count <= 15 and h.bs_seq >= best_seq - 1
+        ]
+        fresh = now < raised_at + table.params.route_timeout_s
+        best = table.best_bs_neighbour(now)
+        assert (best.node_id if best else None) == (min(routed)[1] if fresh and routed else None)
+        assert len(table) == len(held)
 
 
 # --- Hello jitter -----------------------------------------------------------------------

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tests.uav_agent.routing_net import RoutingNet, decode_control
+from tests.uav_agent.routing_net import RoutingNet, decode_control, timer_checked
 from tests.uav_agent.test_routing_aodv import DIAMOND, T0
 from uav_agent.mesh.routing_packets import (
     ControlPacket,
@@ -178,7 +178,7 @@ def test_random_inputs_never_raise_and_timers_stay_exact(
             r.on_data(now, 1 if who is None or who < 0 else who, 2)
         else:
             r.handle_timer(now)
-        t = r.get_timer()
+        t = timer_checked(r)
         assert t >= now or math.isinf(t)
         r.next_hop(now, 1)
         r.neighbour_list(now)

@@ -35,6 +35,7 @@ import logging
 import math
 import random
 from dataclasses import dataclass
+from operator import attrgetter
 
 import numpy as np
 
@@ -43,6 +44,7 @@ from uav_agent.mobility.grid import Grid
 from uav_agent.mobility.records import NeighbourView
 
 _log = logging.getLogger(__name__)
+_expires_at = attrgetter("expires_at_s")
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,14 +133,8 @@ class NeighbourRecord:
         models need no clock shared with the sender (propagation delay is negligible)."""
         h = self.hello
         wp = None if h.next_waypoint_cell is None else grid.cell_centre(*h.next_waypoint_cell)
-        return NeighbourView(
-            node_id=h.node_id,
-            position=h.position,
-            velocity=h.velocity,
-            fix_time_s=self.heard_at_s,
-            next_waypoint=wp,
-            hop_count=h.hop_count,
-        )
+        # Positional: one view per received Hello, and keywords cost more to pass.
+        return NeighbourView(h.node_id, h.position, h.velocity, self.heard_at_s, wp, h.hop_count)
 
 
 class NeighbourTable:
@@ -147,16 +143,26 @@ class NeighbourTable:
     Args:
         own_id: this node's id (its own Hellos, if echoed back, are ignored).
         is_bs: whether this node is the BS (hop count 0).
-        params: timing and hop-count parameters.
+        params: timing and hop-count parameters (fixed for the table's life).
+
+    Speed: the engine asks for the deadline, the live entries and the mobility views many
+    times per received Hello, so the table keeps them (the earliest expiry, the entries in
+    id order, the views of those) and each mutation (:meth:`on_hello`,
+    :meth:`handle_timer`) resets what it changes. Queries return exactly what a scan of
+    the entries would.
     """
 
     __slots__ = (
         "_best_seq",
+        "_everyone",
+        "_expiry_s",
+        "_next_expiry",
         "_records",
+        "_route_timeout_s",
         "_seq_raised_at_s",
         "_view_of",
         "_views",
-        "_views_until",
+        "_views_for",
         "is_bs",
         "own_id",
         "params",
@@ -168,13 +174,21 @@ class NeighbourTable:
         self.own_id = own_id
         self.is_bs = is_bs
         self.params = params if params is not None else NeighbourParams()
+        self._expiry_s = self.params.expiry_s
+        self._route_timeout_s = self.params.route_timeout_s
         self._records: dict[int, NeighbourRecord] = {}
+        """By node id, in increasing id order (so that no query has to sort)."""
+        self._next_expiry: float | None = math.inf
+        """The earliest ``expires_at_s`` held (``math.inf``: none); None: to recompute."""
+        self._everyone: tuple[NeighbourRecord, ...] | None = ()
+        """Every entry, by id (None: to rebuild); :meth:`live` while none has lapsed."""
         self._best_seq = 0
         self._seq_raised_at_s: float | None = None
         # The mobility views are asked for every control step but change only when a Hello
-        # arrives or an entry expires: they are kept until then.
-        self._views: tuple[NeighbourView, ...] | None = None
-        self._views_until = -math.inf
+        # arrives or an entry expires: they are kept for the tuple of entries they show, and
+        # each entry's view until that neighbour's next Hello.
+        self._views: tuple[NeighbourView, ...] = ()
+        self._views_for: tuple[NeighbourRecord, ...] | None = None
         self._view_of: dict[int, NeighbourView] = {}
 
     def on_hello(self, hello: Hello, now: float) -> bool:
@@ -184,44 +198,81 @@ class NeighbourTable:
         reordered radio cannot roll a neighbour's state back. A Hello announcing a BS
         sequence number above :attr:`best_seq` raises it and restarts the route timeout.
         """
-        if hello.node_id == self.own_id:
+        node_id = hello.node_id
+        if node_id == self.own_id:
             return False
-        old = self._records.get(hello.node_id)
+        records = self._records
+        old = records.get(node_id)
         if old is not None and hello.send_time_s < old.hello.send_time_s:
-            _log.debug("node %d: stale Hello from %d ignored", self.own_id, hello.node_id)
+            _log.debug("node %d: stale Hello from %d ignored", self.own_id, node_id)
             return False
-        self._records[hello.node_id] = NeighbourRecord(
-            hello=hello, heard_at_s=now, expires_at_s=now + self.params.expiry_s
-        )
-        self._views = None
-        self._view_of.pop(hello.node_id, None)
+        expires = now + self._expiry_s
+        # A new id below the highest held breaks the id order: re-sort (rare: a neighbour
+        # coming up; a refresh keeps its place in the dict).
+        resort = old is None and bool(records) and node_id < next(reversed(records))
+        records[node_id] = NeighbourRecord(hello, now, expires)  # positional: keywords cost more
+        if resort:
+            self._records = dict(sorted(records.items()))
+        earliest = self._next_expiry
+        if earliest is not None:
+            if old is None or old.expires_at_s > earliest:
+                # The earliest entry is still held: the new one can only come before it.
+                self._next_expiry = min(earliest, expires)
+            else:
+                self._next_expiry = None  # the earliest entry was the one replaced
+        self._everyone = None
+        self._view_of.pop(node_id, None)
         if hello.bs_seq > self._best_seq:
             self._best_seq = hello.bs_seq
             self._seq_raised_at_s = now
         is_new = old is None or old.expires_at_s <= now
         if is_new:
-            _log.debug("node %d: neighbour %d up at %.3f", self.own_id, hello.node_id, now)
+            _log.debug("node %d: neighbour %d up at %.3f", self.own_id, node_id, now)
         return is_new
+
+    def _earliest(self) -> float:
+        """The earliest expiry deadline held, ``math.inf`` with none (kept until a change)."""
+        earliest = self._next_expiry
+        if earliest is None:
+            earliest = min(map(_expires_at, self._records.values()), default=math.inf)
+            self._next_expiry = earliest
+        return earliest
 
     def get_timer(self) -> float | None:
         """The next expiry deadline, or None with no neighbours."""
         if not self._records:
             return None
-        return min(r.expires_at_s for r in self._records.values())
+        earliest = self._next_expiry
+        return self._earliest() if earliest is None else earliest
 
     def handle_timer(self, now: float) -> tuple[int, ...]:
         """Drop the entries that have expired by ``now``; return their ids, sorted."""
-        gone = sorted(n for n, r in self._records.items() if r.expires_at_s <= now)
-        for n in gone:
+        earliest = self._next_expiry
+        if earliest is None:
+            earliest = self._earliest()
+        if now < earliest:
+            return ()  # nothing lapses before the earliest deadline
+        gone = tuple(n for n, r in self._records.items() if r.expires_at_s <= now)
+        for n in gone:  # the dict is in id order, so these are sorted
             del self._records[n]
-            self._views = None
             self._view_of.pop(n, None)
             _log.debug("node %d: neighbour %d expired at %.3f", self.own_id, n, now)
-        return tuple(gone)
+        if gone:
+            self._next_expiry = None
+            self._everyone = None
+        return gone
 
     def live(self, now: float) -> tuple[NeighbourRecord, ...]:
         """Live entries at ``now``, by node id."""
-        return tuple(r for _, r in sorted(self._records.items()) if r.expires_at_s > now)
+        everyone = self._everyone
+        if everyone is None:
+            everyone = self._everyone = tuple(self._records.values())
+        earliest = self._next_expiry
+        if earliest is None:
+            earliest = self._earliest()
+        if now < earliest:
+            return everyone  # none has lapsed yet
+        return tuple(r for r in everyone if r.expires_at_s > now)
 
     def get(self, node_id: int, now: float) -> NeighbourRecord | None:
         """The live entry for ``node_id``, or None."""
@@ -248,7 +299,7 @@ class NeighbourTable:
         ``seq_raised_at_s + route_timeout_s``, or None if no number was ever heard."""
         if self._seq_raised_at_s is None:
             return None
-        return self._seq_raised_at_s + self.params.route_timeout_s
+        return self._seq_raised_at_s + self._route_timeout_s
 
     def bs_seq(self, now: float) -> int:
         """The BS sequence number this node announces in its Hello: :attr:`best_seq`
@@ -263,8 +314,8 @@ class NeighbourTable:
 
     def route_is_fresh(self, now: float) -> bool:
         """Whether :attr:`best_seq` increased less than ``route_timeout_s`` before ``now``."""
-        expires = self.route_expires_at_s
-        return expires is not None and now < expires
+        raised = self._seq_raised_at_s
+        return raised is not None and now < raised + self._route_timeout_s
 
     def best_bs_neighbour(self, now: float) -> NeighbourRecord | None:
         """The neighbour this node's route to the BS goes through, or None.
@@ -276,16 +327,20 @@ class NeighbourTable:
         if not self.route_is_fresh(now):
             return None
         oldest_ok = self._best_seq - 1
-        routed = [
-            r
-            for r in self.live(now)
-            if r.hello.hop_count is not None
-            and r.hello.hop_count <= self.params.max_hop_count
-            and r.hello.bs_seq >= oldest_ok
-        ]
-        if not routed:
-            return None
-        return min(routed, key=lambda r: (r.hello.hop_count, r.node_id))
+        max_hops = self.params.max_hop_count
+        best: NeighbourRecord | None = None
+        best_hops = 0
+        for r in self.live(now):  # by id, so the first of the lowest count wins ties
+            h = r.hello
+            hops = h.hop_count
+            if (
+                hops is not None
+                and hops <= max_hops
+                and h.bs_seq >= oldest_ok
+                and (best is None or hops < best_hops)
+            ):
+                best, best_hops = r, hops
+        return best
 
     def hop_count(self, now: float) -> int | None:
         """This node's hop count to the BS: 0 for the BS, else 1 + the hop count of
@@ -300,14 +355,16 @@ class NeighbourTable:
 
     def mobility_views(self, now: float, grid: Grid) -> tuple[NeighbourView, ...]:
         """Live neighbours as the mobility models take them (one grid per table)."""
-        if self._views is None or now >= self._views_until:
-            live = self.live(now)
+        live = self.live(now)
+        if live is not self._views_for:  # the same tuple while no entry changed
+            view_of = self._view_of
             views = []
             for r in live:
-                v = self._view_of.get(r.node_id)
+                node_id = r.hello.node_id
+                v = view_of.get(node_id)
                 if v is None:
-                    v = self._view_of[r.node_id] = r.to_view(grid)
+                    v = view_of[node_id] = r.to_view(grid)
                 views.append(v)
             self._views = tuple(views)
-            self._views_until = min((r.expires_at_s for r in live), default=math.inf)
+            self._views_for = live
         return self._views

@@ -121,6 +121,12 @@ class ReactiveRouting(RoutingScheme):
         self._frames: list[Frame] = []
         self._records: list[Record] = []
         self._actions: dict[Action, ActionFn] = dict(self._action_handlers())
+        self._timer: float | None = None
+        """:meth:`get_timer`'s value, kept until an input may move a deadline (None: to
+        recompute). The node asks for it at every wakeup, and an idle scheme's deadlines
+        never move; every deadline (flows, table, the scheme's own) changes only inside
+        the inputs (``start_flow``, ``on_packet``, ``on_link_break``, ``on_data``,
+        ``handle_timer``), and each of them drops it first."""
 
     # --- small helpers ----------------------------------------------------------------------
 
@@ -394,6 +400,7 @@ class ReactiveRouting(RoutingScheme):
     # --- inputs ------------------------------------------------------------------------------
 
     def start_flow(self, now: float, flow_id: int) -> None:
+        self._timer = None
         if self.node.is_bs:
             self.counters["bs_flow_ignored"] += 1
             return
@@ -403,6 +410,7 @@ class ReactiveRouting(RoutingScheme):
         self._fire(now, flow, FlowEvent.START)
 
     def on_packet(self, now: float, sender: int | None, packet: object) -> None:
+        self._timer = None
         if sender == self.me:
             self.counters["own_packet"] += 1
         elif isinstance(packet, Rreq):
@@ -479,6 +487,7 @@ class ReactiveRouting(RoutingScheme):
                 self._send(rerr, hop)
 
     def on_link_break(self, now: float, neighbour: int) -> None:
+        self._timer = None
         for flow_id in sorted(self.sources):
             flow = self.sources[flow_id]
             route = flow.route
@@ -506,6 +515,7 @@ class ReactiveRouting(RoutingScheme):
     def on_data(self, now: float, flow_id: int, sender: int) -> None:
         if flow_id in self.sources:
             return  # our own flow looping back: nothing to refresh
+        self._timer = None
         if self.node.is_bs:
             if not self.table.refresh(flow_id, now):
                 self._install(now, flow_id, None, sender, (), 0)
@@ -514,6 +524,7 @@ class ReactiveRouting(RoutingScheme):
             self._after_traffic(now)
 
     def handle_timer(self, now: float) -> None:
+        self._timer = None
         for entry in self.table.pop_expired(now + TIME_EPS_S):
             _log.debug("node %d: entry for flow %d timed out", self.me, entry.flow_id)
             self._entry_removed(now, entry, "timeout")
@@ -525,6 +536,13 @@ class ReactiveRouting(RoutingScheme):
         self._handle_extra_timers(now)
 
     def get_timer(self) -> float:
+        timer = self._timer
+        if timer is None:
+            timer = self._timer = self._next_deadline()
+        return timer
+
+    def _next_deadline(self) -> float:
+        """The earliest deadline, computed afresh (what :meth:`get_timer` keeps)."""
         flows = min((f.deadline_s for f in self.sources.values()), default=math.inf)
         return min(flows, self.table.next_expiry(), self._extra_deadline())
 
