@@ -159,6 +159,8 @@ class SwarmEngine:
         self.oracle_mode = bool(getattr(params.mobility_params, "oracle_connectivity", False))
         self.frames_delivered = 0
         self.frames_sent = 0
+        # Who hears whom: told whenever positions or liveness change.
+        self._gate = RangeGate(self.positions, self.alive, self.params.radio_range_m)
 
     # --- the loop ---------------------------------------------------------------------------
 
@@ -201,9 +203,10 @@ class SwarmEngine:
                 self._mac_done = last
                 if k % tel_every == 0:
                     # The autopilots fly GUIDED targets: nothing of theirs needs a check
-                    # between two telemetry instants (AUTO missions are fw_sim's business).
-                    for v in self.vehicles:
-                        v.update(t)
+                    # between two telemetry instants (AUTO missions are fw_sim's business)
+                    # but a death, which only a plane the fleet no longer keeps alive has.
+                    for i in np.flatnonzero(~fleet.alive).tolist():
+                        self.vehicles[i].update(t)
                     self._sense_and_tell(t)
                 self._run_timers(t)
                 if k % sample_every == 0:
@@ -270,6 +273,7 @@ class SwarmEngine:
         self.positions[1:, 0] = self.fleet.east
         self.positions[1:, 1] = self.fleet.north
         self.alive[1:] = self.fleet.alive
+        self._gate.new_instant()
 
     def _mac_frame(self, t: float) -> None:
         touched = self.channel.frame(t, self.positions, self.alive)
@@ -318,6 +322,7 @@ class SwarmEngine:
             return
         self.dead_reported.add(node)
         self.alive[node] = False
+        self._gate.new_instant()
         self.deadlines[node] = math.inf
         # Its radio dies with it: what it still had queued is lost.
         self.agents[i].radio_off(t)
@@ -366,12 +371,13 @@ class SwarmEngine:
 
     def _deliver(self, t: float, outgoing: list[tuple[int, Frame]]) -> set[int]:
         """Deliver frames in rounds; return the nodes that got control traffic."""
-        gate = RangeGate(self.positions, self.alive, self.params.radio_range_m)
+        gate = self._gate
         in_window = self.window[0] <= t < self.window[1]
         touched: set[int] = set()
         nodes = self.nodes
         for _round in range(10_000):
             answered: set[int] = set()
+            gate.prepare(sender for sender, _ in outgoing)
             for sender, frame in outgoing:
                 self.frames_sent += 1
                 data = frame.data

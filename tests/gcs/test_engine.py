@@ -64,7 +64,8 @@ def test_a_frame_reaches_exactly_the_nodes_within_range(monkeypatch: pytest.Monk
     class BruteChecked(RangeGate):
         def __init__(self, positions: np.ndarray, alive: np.ndarray, radius: float) -> None:
             super().__init__(positions, alive, radius)
-            self.p, self.a, self.r = positions.copy(), alive.copy(), radius
+            # The engine's own arrays, which it moves in place: read at each query.
+            self.p, self.a, self.r = positions, alive, radius
 
         def receivers(self, sender: int) -> list[int]:
             heard = super().receivers(sender)

@@ -7,14 +7,17 @@ adapters translate to and from the wire.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from uav_agent.mobility.grid import Vec2
 
 
-@dataclass(frozen=True, slots=True)
-class Telemetry:
-    """The UAV's own state as its autopilot reports it."""
+class Telemetry(NamedTuple):
+    """The UAV's own state as its autopilot reports it.
+
+    A named tuple, not a frozen dataclass like the others: one is built per UAV per
+    telemetry instant, and a tuple is built in half the time.
+    """
 
     position: Vec2
     velocity: Vec2

@@ -153,9 +153,10 @@ class MeshNode:
     # --- timers -----------------------------------------------------------------------------
 
     def _mesh_deadline(self) -> float:
-        t = min(self._next_pheromone, self._next_hello, self.routing.get_timer())
-        nb = self.neighbours.get_timer()
-        return t if nb is None else min(t, nb)
+        # No wake-up for a neighbour's expiry: every query of the table is made at ``now``
+        # and skips expired entries, so dropping them at the next wake-up (at most a
+        # pheromone period later) changes nothing but saves a third of all wake-ups.
+        return min(self._next_pheromone, self._next_hello, self.routing.get_timer())
 
     def get_timer(self) -> float:
         return self._mesh_deadline()
