@@ -8,11 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from uav_agent.mobility.bscap import BscapModel, BscapParams, select_waypoint
+from uav_agent.mobility.bscap import BscapModel, BscapParams, pick_best, select_waypoint
 from uav_agent.mobility.collision import AvoidanceParams, avoidance_waypoint
 from uav_agent.mobility.concov import ConcovModel, ConcovParams
 from uav_agent.mobility.connectivity import (
     alpha_weight,
+    degree_and_local_bs_connected,
     link_weight,
     local_bs_connected,
     oracle_bs_connected,
@@ -489,3 +490,42 @@ def test_params_validation() -> None:
     with pytest.raises(ValueError):
         BscapParams(candidate_turns_deg=(-30.0, 0.0, 30.0))
     assert BscapParams(candidate_turns_deg=(-45.0, 0.0, 45.0)).candidate_sector_deltas == (-1, 0, 1)
+
+
+# --- plain-float fast paths: bitwise the numpy originals ----------------------------------
+
+
+@pytest.mark.parametrize("k", [0, 1, 3, 7, 8, 9, 16, 25])
+def test_degree_and_local_bs_connected_match_the_array_functions(k: int) -> None:
+    # One distance matrix for both terms must give weighted_degree's and local_bs_connected's
+    # exact values, including numpy's pairwise summation order for 8 or more neighbours.
+    gen = rng(k)
+    for _ in range(30):
+        cand = [(float(e), float(n)) for e, n in gen.uniform(0.0, 6000.0, (5, 2))]
+        nbs = []
+        for i in range(k):
+            pos = (float(gen.uniform(0, 6000)), float(gen.uniform(0, 6000)))
+            ce, cn = cand[int(gen.integers(0, 5))]
+            # Some planned points exactly 0.6 R, R or a hair past R from a candidate.
+            wp = [None, pos, (ce + 600.0, cn), (ce, cn - R), (ce + R + 1e-9, cn)][i % 5]
+            hop = None if gen.random() < 0.4 else int(gen.integers(0, 5))
+            nbs.append(NeighbourView(i + 1, pos, (0.0, 0.0), 0.0, wp, hop))
+        deg, connected = degree_and_local_bs_connected(cand, nbs, BS, R, 0.6)
+        want = weighted_degree(cand, [v.planned_position for v in nbs], R, 0.6)
+        assert np.array(deg).tobytes() == want.tobytes()
+        assert connected == local_bs_connected(cand, nbs, BS, R).tolist()
+
+
+def test_pick_best_on_lists_and_arrays_draws_alike() -> None:
+    values = [0.5, 0.7, 0.7 - 1e-13, 0.2, 0.7]
+    allowed = [True, True, True, False, True]
+    a, b = rng(3), rng(3)
+    got_list = [pick_best(values, allowed, a, maximise=True) for _ in range(20)]
+    got_array = [
+        pick_best(np.array(values), np.array(allowed), b, maximise=True) for _ in range(20)
+    ]
+    assert got_list == got_array and set(got_list) == {1, 2, 4}
+    assert a.bit_generator.state == b.bit_generator.state
+    assert pick_best(values, allowed, rng(), maximise=False) == 0
+    with pytest.raises(ValueError, match="no allowed option"):
+        pick_best(values, [False] * 5, rng(), maximise=True)

@@ -466,3 +466,29 @@ def test_maps_stepped_on_several_threads_match_reference() -> None:
             ref = ref_step(ref, 0.006, 0.006)
             ref_deposit(ref, (30, 30))
         assert_bitwise_equal(got, ref)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_smoothed_at_is_bitwise_the_scoring_map_at_each_cell(seed: int) -> None:
+    # smoothed_at smooths only the cells asked for; it must give scoring_map's very floats
+    # (interior, edges, corners, off the map; with and without a mask; maps under 3 cells).
+    rng = np.random.default_rng(100 + seed)
+    for nx, ny in [(60, 60), (1, 1), (2, 3), (3, 2), (5, 4)]:
+        m = PheromoneMap(Grid(100.0 * nx, 100.0 * ny, 100.0), values=random_values(rng, ny, nx))
+        m.evaporate_and_diffuse((0, 0))
+        cells = [(x, y) for x in range(-2, nx + 2) for y in range(-2, ny + 2)]
+        if nx == 60:
+            cells = [cells[int(k)] for k in rng.integers(0, len(cells), 400)]
+        for mask in (None, rng.random((ny, nx)) < 0.4):
+            scored = m.scoring_map(mask)
+            want = np.array(
+                [scored[y, x] if 0 <= x < nx and 0 <= y < ny else 1.0 for x, y in cells]
+            )
+            assert_bitwise_equal(np.array(m.smoothed_at(cells, mask)), want)
+            assert_bitwise_equal(m.candidate_pheromone(cells, mask), want)
+
+
+def test_smoothed_at_rejects_a_mask_of_the_wrong_shape() -> None:
+    m = PheromoneMap(Grid(500.0, 500.0, 100.0))
+    with pytest.raises(ValueError, match="mask shape"):
+        m.smoothed_at([(1, 1)], np.zeros((4, 5), dtype=np.bool_))

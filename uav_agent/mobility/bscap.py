@@ -32,9 +32,8 @@ from numpy.typing import NDArray
 from uav_agent.mobility.collision import AvoidanceParams, avoidance_decision
 from uav_agent.mobility.connectivity import (
     alpha_weight,
-    local_bs_connected,
+    degree_and_local_bs_connected,
     oracle_bs_connected,
-    weighted_degree,
 )
 from uav_agent.mobility.grid import Cell, Grid, Vec2
 from uav_agent.mobility.pheromone import BoolGrid, PheromoneMap
@@ -136,8 +135,8 @@ class BscapParams:
 
 
 def pick_best(
-    values: NDArray[np.float64],
-    allowed: NDArray[np.bool_],
+    values: Sequence[float] | NDArray[np.float64],
+    allowed: Sequence[bool] | NDArray[np.bool_],
     rng: np.random.Generator,
     *,
     maximise: bool,
@@ -145,16 +144,19 @@ def pick_best(
 ) -> int:
     """Index of the best allowed value; ties (within ``tolerance``) drawn from ``rng``.
 
+    Plain Python over the handful of candidates (numpy's per-call overhead dwarfs the work
+    here); the comparisons are numpy's ``v >= v.max() - tolerance`` on the same floats.
     Raises ValueError if nothing is allowed.
     """
-    idx = np.flatnonzero(allowed)
-    if idx.size == 0:
+    idx = [k for k, ok in enumerate(allowed) if ok]
+    if not idx:
         raise ValueError("pick_best: no allowed option")
-    v = values[idx] if maximise else -values[idx]
-    ties = idx[v >= v.max() - tolerance]
-    if ties.size == 1:
-        return int(ties[0])
-    return int(ties[int(rng.integers(ties.size))])
+    v = [values[k] if maximise else -values[k] for k in idx]
+    top = max(v) - tolerance
+    ties = [k for k, x in zip(idx, v, strict=True) if x >= top]
+    if len(ties) == 1:
+        return ties[0]
+    return ties[int(rng.integers(len(ties)))]
 
 
 def heading_out_near_edge(own: OwnState, grid: Grid, margin_m: float) -> bool:
@@ -181,22 +183,23 @@ def least_pheromone_direction(
 ) -> Decision:
     """Start/edge rule: of all eight directions, the on-map candidate with least pheromone."""
     grid = pheromone.grid
+    nx, ny = grid.nx, grid.ny
     sectors = all_sectors()
     cells = [candidate_cell(cell, s, step) for s in sectors]
-    in_map = np.array([grid.cell_in_map(*c) for c in cells], dtype=np.bool_)
-    p = pheromone.candidate_pheromone(cells, mask)
+    in_map = [0 <= ix < nx and 0 <= iy < ny for ix, iy in cells]  # grid.cell_in_map
+    p = pheromone.smoothed_at(cells, mask)
     records = tuple(
         CandidateScore(
             sector=s,
             cell=c,
             point=grid.cell_centre(*c),
-            in_map=bool(ok),
-            pheromone=float(pk),
-            score=float(1.0 - pk),
+            in_map=ok,
+            pheromone=pk,
+            score=1.0 - pk,
         )
         for s, c, ok, pk in zip(sectors, cells, in_map, p, strict=True)
     )
-    if not in_map.any():  # only on a map under 3 cells across: stay at the own cell
+    if not any(in_map):  # only on a map under 3 cells across: stay at the own cell
         return Decision(waypoint=grid.cell_centre(*cell), reason=reason, candidates=records)
     k = pick_best(p, in_map, rng, maximise=False, tolerance=tolerance)
     return Decision(waypoint=records[k].point, reason=reason, candidates=records, chosen=k)
@@ -225,29 +228,50 @@ def select_waypoint(
         mask: TC-Pipe mask (True = pheromone treated as 0 for scoring), or None.
         oracle: global next waypoints; required when ``params.oracle_connectivity``.
     """
+    return _select_waypoint(
+        now, own, neighbours, pheromone, rng, params, params.avoidance, mask, oracle
+    )
+
+
+def _select_waypoint(
+    now: float,
+    own: OwnState,
+    neighbours: Sequence[NeighbourView],
+    pheromone: PheromoneMap,
+    rng: np.random.Generator,
+    params: BscapParams,
+    avoidance: AvoidanceParams,
+    mask: BoolGrid | None,
+    oracle: OracleView | None,
+) -> Decision:
+    """:func:`select_waypoint` with ``params.avoidance`` passed in (a model keeps it)."""
     if params.oracle_connectivity and oracle is None:
         raise ValueError("select_waypoint: oracle_connectivity needs an OracleView")
-    others, avoid = avoidance_decision(now, own, neighbours, params.avoidance)
+    others, avoid = avoidance_decision(now, own, neighbours, avoidance)
     if avoid is not None:
         return avoid
 
     grid = pheromone.grid
-    cell = grid.clamp_cell(*grid.cell_of(*own.position))
     step, tol = params.candidate_step_cells, params.tie_tolerance
     if own.waypoint is None:
         return least_pheromone_direction(
-            cell, pheromone, rng, Reason.START, step=step, mask=mask, tolerance=tol
+            _own_cell(grid, own), pheromone, rng, Reason.START, step=step, mask=mask, tolerance=tol
         )
     if heading_out_near_edge(own, grid, params.edge_margin_m):
         return least_pheromone_direction(
-            cell, pheromone, rng, Reason.EDGE, step=step, mask=mask, tolerance=tol
+            _own_cell(grid, own), pheromone, rng, Reason.EDGE, step=step, mask=mask, tolerance=tol
         )
     wp = own.waypoint
     if not waypoint_reached(own, wp, params.acceptance_radius_m, params.pass_radius_m):
         return Decision(wp, Reason.KEEP)
     return choose_forward_candidate(
-        own, cell, others, pheromone, rng, params, mask=mask, oracle=oracle
+        own, _own_cell(grid, own), others, pheromone, rng, params, mask=mask, oracle=oracle
     )
+
+
+def _own_cell(grid: Grid, own: OwnState) -> Cell:
+    """The cell the candidates are taken from (worked out only by the rules that score)."""
+    return grid.clamp_cell(*grid.cell_of(*own.position))
 
 
 def choose_forward_candidate(
@@ -261,13 +285,19 @@ def choose_forward_candidate(
     mask: BoolGrid | None = None,
     oracle: OracleView | None = None,
 ) -> Decision:
-    """Score the five forward candidates from ``cell`` and pick one (step 5 of the rules)."""
+    """Score the five forward candidates from ``cell`` and pick one (step 5 of the rules).
+
+    The per-candidate arithmetic is on plain floats (five of them: numpy's per-call cost
+    would dominate); each value is the same IEEE operation on the same operands as the
+    element-wise numpy expression it stands for, so the scores are bitwise the same.
+    """
     grid = pheromone.grid
+    nx, ny = grid.nx, grid.ny
     tol = params.tie_tolerance
     sectors = forward_sectors(own.heading_rad, params.candidate_sector_deltas)
     cells = [candidate_cell(cell, s, params.candidate_step_cells) for s in sectors]
-    in_map = np.array([grid.cell_in_map(*c) for c in cells], dtype=np.bool_)
-    if not in_map.any():
+    in_map = [0 <= ix < nx and 0 <= iy < ny for ix, iy in cells]  # grid.cell_in_map
+    if not any(in_map):
         return least_pheromone_direction(
             cell,
             pheromone,
@@ -278,42 +308,44 @@ def choose_forward_candidate(
             tolerance=tol,
         )
     points = [grid.cell_centre(*c) for c in cells]
-    p = pheromone.candidate_pheromone(cells, mask)
-    deg = weighted_degree(
+    p = pheromone.smoothed_at(cells, mask)
+    deg, local = degree_and_local_bs_connected(
         points,
-        [nb.planned_position for nb in others],
+        others,
+        params.bs_position,
         params.radio_range_m,
         params.degree_full_weight_fraction,
     )
-    alpha = np.array([alpha_weight(float(d), params.beta) for d in deg])
-    score = alpha * (1.0 - p)
+    alpha = [alpha_weight(d, params.beta) for d in deg]
+    score = [a * (1.0 - pk) for a, pk in zip(alpha, p, strict=True)]  # alpha * (1 - p)
+    connected: list[bool]
     if params.oracle_connectivity:
         if oracle is None:
             raise ValueError("choose_forward_candidate: oracle_connectivity needs an OracleView")
         connected = oracle_bs_connected(
             points, own.node_id, oracle, params.bs_position, params.radio_range_m
-        )
+        ).tolist()
     else:
-        connected = local_bs_connected(points, others, params.bs_position, params.radio_range_m)
+        connected = local
     records = tuple(
         CandidateScore(
             sector=s,
             cell=c,
             point=pt,
-            in_map=bool(ok),
-            pheromone=float(pk),
-            degree=float(dk),
-            alpha=float(ak),
-            score=float(sk),
-            bs_connected=bool(ck),
+            in_map=ok,
+            pheromone=pk,
+            degree=dk,
+            alpha=ak,
+            score=sk,
+            bs_connected=ck,
         )
         for s, c, pt, ok, pk, dk, ak, sk, ck in zip(
             sectors, cells, points, in_map, p, deg, alpha, score, connected, strict=True
         )
     )
 
-    usable = in_map & connected
-    if usable.any():
+    usable = [ok and ck for ok, ck in zip(in_map, connected, strict=True)]
+    if any(usable):
         k = pick_best(score, usable, rng, maximise=True, tolerance=tol)
         return Decision(records[k].point, Reason.BEST_CONNECTED, records, chosen=k)
 
@@ -332,21 +364,25 @@ def choose_forward_candidate(
 def _nearest(
     points: Sequence[Vec2],
     target: Vec2,
-    allowed: NDArray[np.bool_],
+    allowed: Sequence[bool],
     rng: np.random.Generator,
     tolerance: float,
 ) -> int:
-    d = np.array([math.hypot(p[0] - target[0], p[1] - target[1]) for p in points])
+    d = [math.hypot(p[0] - target[0], p[1] - target[1]) for p in points]
     return pick_best(d, allowed, rng, maximise=False, tolerance=tolerance)
 
 
 class BscapModel:
     """BS-CAP as a :class:`uav_agent.mobility.registry.MobilityModel`."""
 
-    __slots__ = ("params",)
+    __slots__ = ("_avoidance", "_avoidance_of", "params")
 
     def __init__(self, params: BscapParams | None = None) -> None:
         self.params = params if params is not None else BscapParams()
+        # params.avoidance builds a new dataclass per call: kept here, for the params it
+        # came from (``params`` is a public attribute, so a replacement is followed).
+        self._avoidance_of = self.params
+        self._avoidance = self.params.avoidance
 
     @property
     def name(self) -> str:
@@ -363,6 +399,9 @@ class BscapModel:
         mask: BoolGrid | None = None,
         oracle: OracleView | None = None,
     ) -> Decision:
-        return select_waypoint(
-            now, own, neighbours, pheromone, rng, self.params, mask=mask, oracle=oracle
+        params = self.params
+        if params is not self._avoidance_of:
+            self._avoidance_of, self._avoidance = params, params.avoidance
+        return _select_waypoint(
+            now, own, neighbours, pheromone, rng, params, self._avoidance, mask, oracle
         )

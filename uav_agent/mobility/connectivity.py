@@ -6,6 +6,7 @@ the unit-disk model's closed disk.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 
 import numpy as np
@@ -85,6 +86,42 @@ def local_bs_connected(
         return near_bs
     near_routed = np.any(_distances(candidates, routed) <= radio_range_m, axis=1)
     return np.asarray(near_bs | near_routed, dtype=np.bool_)
+
+
+def degree_and_local_bs_connected(
+    candidates: Sequence[Vec2],
+    neighbours: Sequence[NeighbourView],
+    bs_position: Vec2,
+    radio_range_m: float,
+    full_fraction: float = 0.6,
+) -> tuple[list[float], list[bool]]:
+    """``weighted_degree`` (over the neighbours' planned points) and ``local_bs_connected``
+    at each candidate, as lists, from one distance matrix (bitwise their values).
+
+    Both measure the same candidate-to-planned-point distances (plus the BS's), so one
+    ``hypot`` over ``[*planned, bs]`` gives every distance either needs, element for element
+    the same floats; the weights are then summed exactly as ``weighted_degree`` sums them.
+    BS-CAP calls this with five candidates and a few neighbours: numpy's per-call overhead
+    is the cost, hence one matrix instead of three.
+    """
+    planned = [nb.planned_position for nb in neighbours]
+    n, k = len(candidates), len(planned)
+    # One flat conversion (np.array of a list of pairs walks nested sequences: slower).
+    flat = itertools.chain.from_iterable([*candidates, *planned, bs_position])
+    pts = np.fromiter(flat, np.float64, 2 * (n + k + 1)).reshape(-1, 2)
+    diff = pts[:n, None, :] - pts[None, n:, :]  # as _distances(candidates, [*planned, bs])
+    d = np.hypot(diff[..., 0], diff[..., 1])
+    deg: list[float]
+    if k:
+        # d[:, :k] is a strided view; link_weight's np.where makes a fresh C-ordered array,
+        # so the row sums run over the same layout as weighted_degree's.
+        deg = link_weight(d[:, :k], radio_range_m, full_fraction).sum(axis=1).tolist()
+    else:
+        deg = [0.0] * n
+    near: list[list[bool]] = (d <= radio_range_m).tolist()
+    routed = [j for j, nb in enumerate(neighbours) if nb.hop_count is not None]
+    connected = [row[k] or any(row[j] for j in routed) for row in near]
+    return deg, connected
 
 
 def oracle_bs_connected(

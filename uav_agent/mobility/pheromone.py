@@ -15,6 +15,7 @@ so that it is never chosen.
 from __future__ import annotations
 
 import threading
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -82,6 +83,14 @@ def smooth(values: FloatGrid) -> FloatGrid:
     return (neighbour_sum(values) + 4.0 * values) / 12.0
 
 
+def _pad3(rows: list[list[float]], ox: int, oy: int) -> list[list[float]]:
+    """A 3 x 3 block of zeros with ``rows`` (the on-map part) placed at offset ``(ox, oy)``."""
+    out = [[0.0, 0.0, 0.0] for _ in range(3)]
+    for r, row in enumerate(rows):
+        out[oy + r][ox : ox + len(row)] = row
+    return out
+
+
 class PheromoneMap:
     """One node's repel-pheromone map.
 
@@ -131,7 +140,8 @@ class PheromoneMap:
     def deposit(self, cell: Cell) -> None:
         """The UAV entered ``cell``: set it to 1.0 (set, not add). Off-map cells are ignored."""
         ix, iy = cell
-        if self.grid.cell_in_map(ix, iy):
+        nx, ny = self._size()  # grid.cell_in_map, without its per-call nx / ny arithmetic
+        if 0 <= ix < nx and 0 <= iy < ny:
             self._values[iy, ix] = 1.0
 
     def evaporate_and_diffuse(self, current_cell: Cell | None = None) -> None:
@@ -220,11 +230,41 @@ class PheromoneMap:
         self, cells: list[Cell], mask: BoolGrid | None = None
     ) -> NDArray[np.float64]:
         """Kernel-smoothed pheromone at each cell; a cell off the map reads 1.0."""
-        scored = self.scoring_map(mask)
-        out = np.ones(len(cells), dtype=np.float64)
-        for k, (ix, iy) in enumerate(cells):  # a handful of candidates, not the grid
-            if self.grid.cell_in_map(ix, iy):
-                out[k] = scored[iy, ix]
+        return np.array(self.smoothed_at(cells, mask), dtype=np.float64)
+
+    def smoothed_at(self, cells: Sequence[Cell], mask: BoolGrid | None = None) -> list[float]:
+        """:meth:`candidate_pheromone` as a list of floats, bitwise the same values.
+
+        Only the cells asked for are smoothed (a handful of candidates, where
+        :meth:`scoring_map` would smooth the whole grid), each with the operations of
+        :func:`smooth` and :func:`neighbour_sum` on the same operands in the same order:
+        row sums ``(left + centre) + right``, box ``(south + middle) + north``, then
+        ``((box - v) + 4 v) / 12``, clipped to ``[0, 1]``. Plain float arithmetic is the same
+        IEEE double arithmetic as numpy's element-wise loops.
+        """
+        if mask is not None and mask.shape != self.grid.shape:
+            raise ValueError(f"scoring_map: mask shape {mask.shape} != {self.grid.shape}")
+        values = self._values
+        nx, ny = self._size()
+        out: list[float] = []
+        for ix, iy in cells:
+            if not (0 <= ix < nx and 0 <= iy < ny):
+                out.append(1.0)
+                continue
+            x0, y0 = max(ix - 1, 0), max(iy - 1, 0)
+            x1, y1 = min(ix + 2, nx), min(iy + 2, ny)
+            rows: list[list[float]] = values[y0:y1, x0:x1].tolist()
+            if mask is not None:  # np.where(mask, 0.0, values) of scoring_map
+                for row, masked in zip(rows, mask[y0:y1, x0:x1].tolist(), strict=True):
+                    for k, m in enumerate(masked):
+                        if m:
+                            row[k] = 0.0
+            if x1 - x0 < 3 or y1 - y0 < 3:  # at an edge: the zero padding
+                rows = _pad3(rows, x0 - (ix - 1), y0 - (iy - 1))
+            (a, b, c), (d, v, f), (g, h, i) = rows
+            box = (((a + b) + c) + ((d + v) + f)) + ((g + h) + i)
+            s = ((box - v) + 4.0 * v) / 12.0
+            out.append(0.0 if s < 0.0 else 1.0 if s > 1.0 else s)  # np.clip(s, 0.0, 1.0)
         return out
 
     def copy(self) -> PheromoneMap:
