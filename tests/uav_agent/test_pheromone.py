@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -11,6 +12,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from uav_agent.core.frames import merge_heard
+from uav_agent.mesh.hello import Hello
 from uav_agent.mobility.grid import Grid
 from uav_agent.mobility.mask import (
     MaskOrientation,
@@ -18,7 +21,7 @@ from uav_agent.mobility.mask import (
     mask_rectangle,
     orientation_for_route,
 )
-from uav_agent.mobility.pheromone import PheromoneMap, dequantise, quantise
+from uav_agent.mobility.pheromone import PheromoneMap, dequantise, dequantised_patch, quantise
 
 # --- grid -------------------------------------------------------------------------------
 
@@ -492,3 +495,261 @@ def test_smoothed_at_rejects_a_mask_of_the_wrong_shape() -> None:
     m = PheromoneMap(Grid(500.0, 500.0, 100.0))
     with pytest.raises(ValueError, match="mask shape"):
         m.smoothed_at([(1, 1)], np.zeros((4, 5), dtype=np.bool_))
+
+
+# --- deferred patch merges --------------------------------------------------------------
+# Merges are queued and applied by the next read: every read (and every change other than
+# deposit) must see them. Each test reads through one method only, with merges pending.
+
+
+def eager_after_merges(
+    values: np.ndarray, merges: list[tuple[tuple[int, int], list[list[int]]]]
+) -> Ref:
+    ref: Ref = values.tolist()
+    for centre, codes in merges:
+        ref_merge(ref, centre, codes)
+    return ref
+
+
+def pending_map(seed: int, n_merges: int = 6) -> tuple[PheromoneMap, Ref, np.ndarray]:
+    """A default-grid map with ``n_merges`` merges queued (interior, edges, off the map,
+    overlapping, through each merge entry point), its eager reference, its start values."""
+    rng = np.random.default_rng(seed)
+    values = random_values(rng, 60, 60)
+    m = PheromoneMap(Grid(), values=values)
+    centres = [(30, 30), (31, 29), (0, 0), (59, 30), (-2, 10), (70, 70), (30, 30), (1, 58)]
+    merges = []
+    for k in range(n_merges):
+        centre = centres[k % len(centres)]
+        codes = rng.integers(0, 64, (5, 5))
+        if k % 3 == 0:
+            m.merge_patch(centre, codes.astype(np.uint8))
+        elif k % 3 == 1:
+            m.merge_dequantised(centre, dequantised_patch(tuple(codes.ravel().tolist())))
+        else:
+            hello = Hello(
+                1, 0.0, (0.0, 0.0), (0.0, 0.0), centre, tuple(codes.ravel().tolist()), 1, 50.0, 0
+            )
+            merge_heard(m, hello, False, Counter())
+        merges.append((centre, codes.tolist()))
+    return m, eager_after_merges(values, merges), values
+
+
+def eager_map(ref: Ref) -> PheromoneMap:
+    return PheromoneMap(Grid(), values=np.array(ref))
+
+
+CELLS = [(30, 30), (0, 0), (59, 31), (29, 28), (-1, 5), (60, 60), (32, 32)]
+
+
+def read_values(m: PheromoneMap) -> Any:
+    return np.array(m.values)
+
+
+def read_value(m: PheromoneMap) -> Any:
+    return np.array([m.value(c) for c in CELLS if 0 <= c[0] < 60 and 0 <= c[1] < 60])
+
+
+def read_extract(m: PheromoneMap) -> Any:
+    return np.array([m.extract_patch(c) for c in CELLS]).astype(np.float64)
+
+
+def read_scoring(m: PheromoneMap) -> Any:
+    return m.scoring_map()
+
+
+def read_scoring_masked(m: PheromoneMap) -> Any:
+    mask = np.zeros((60, 60), dtype=np.bool_)
+    mask[28:33, 0:40] = True
+    return m.scoring_map(mask)
+
+
+def read_smoothed(m: PheromoneMap) -> Any:
+    return np.array(m.smoothed_at(CELLS))
+
+
+def read_candidates(m: PheromoneMap) -> Any:
+    return m.candidate_pheromone(CELLS)
+
+
+def read_copy(m: PheromoneMap) -> Any:
+    return np.array(m.copy().values)
+
+
+def read_after_evaporate(m: PheromoneMap) -> Any:
+    m.evaporate_and_diffuse((30, 30))
+    return np.array(m.values)
+
+
+def read_after_merge_map(m: PheromoneMap) -> Any:
+    other = np.full((60, 60), 0.25)
+    other[0, 0] = 2.0
+    m.merge_map(other)
+    return np.array(m.values)
+
+
+def read_after_deposit(m: PheromoneMap) -> Any:
+    for c in CELLS:  # deposit does not apply the queue: it commutes with it
+        m.deposit(c)
+    return np.array(m.values)
+
+
+READS = [
+    read_values,
+    read_value,
+    read_extract,
+    read_scoring,
+    read_scoring_masked,
+    read_smoothed,
+    read_candidates,
+    read_copy,
+    read_after_evaporate,
+    read_after_merge_map,
+    read_after_deposit,
+]
+
+
+@pytest.mark.parametrize("read", READS, ids=lambda f: f.__name__)
+@pytest.mark.parametrize("n_merges", [1, 2, 8])
+def test_every_read_sees_the_pending_merges(read: Any, n_merges: int) -> None:
+    for seed in range(3):
+        m, ref, _ = pending_map(seed, n_merges)
+        assert_bitwise_equal(read(m), read(eager_map(ref)))
+
+
+def test_a_read_makes_no_difference_to_what_follows() -> None:
+    # Reading applies the queue once: a second read, more merges, then reads agree.
+    m, ref, _ = pending_map(11, 5)
+    assert_bitwise_equal(m.values, ref)
+    assert_bitwise_equal(m.values, ref)
+    codes = np.full((5, 5), 63, dtype=np.uint8)
+    m.merge_patch((10, 10), codes)
+    ref_merge(ref, (10, 10), codes.tolist())
+    assert m.value((10, 10)) == 1.0
+    assert_bitwise_equal(m.values, ref)
+
+
+def test_a_copy_is_independent_of_merges_pending_on_the_original() -> None:
+    m = PheromoneMap(Grid())
+    c = m.copy()
+    m.merge_patch((20, 20), np.full((5, 5), 63, dtype=np.uint8))
+    c.merge_patch((40, 40), np.full((5, 5), 63, dtype=np.uint8))
+    assert m.values[20, 20] == 1.0 and m.values[40, 40] == 0.0
+    assert c.values[40, 40] == 1.0 and c.values[20, 20] == 0.0
+
+
+def test_many_merges_without_a_read_match_the_reference() -> None:
+    # More merges than the queue holds, many on the same cells: applied in order, exactly.
+    rng = np.random.default_rng(12)
+    values = random_values(rng, 60, 60)
+    m = PheromoneMap(Grid(), values=values)
+    merges = []
+    for _ in range(300):
+        centre = (int(rng.integers(-3, 10)), int(rng.integers(-3, 10)))
+        codes = rng.integers(0, 64, (5, 5))
+        m.merge_dequantised(centre, dequantised_patch(tuple(codes.ravel().tolist())))
+        merges.append((centre, codes.tolist()))
+    assert_bitwise_equal(m.values, eager_after_merges(values, merges))
+
+
+def test_deferred_merges_treat_signed_zeros_as_eager_merges_do() -> None:
+    # Where the map holds -0.0 and a patch 0.0, the result is whichever np.maximum picks:
+    # the queue must pick the same, so compare with np.maximum on the window itself.
+    values = np.zeros((60, 60))
+    values[5:10, 5:10] = -0.0
+    values[6, 6] = 0.5
+    m = PheromoneMap(Grid(), values=values)
+    want = np.clip(values, 0.0, 1.0)
+    for _ in range(3):
+        m.merge_patch((7, 7), np.zeros((5, 5), dtype=np.uint8))
+        window = want[5:10, 5:10]
+        np.maximum(window, dequantise(np.zeros((5, 5), dtype=np.uint8)), out=window)
+    assert_bitwise_equal(m.values, want)
+
+
+def test_merge_dequantised_with_numpy_centres_matches_reference() -> None:
+    rng = np.random.default_rng(13)
+    values = random_values(rng, 60, 60)
+    centres: list[Any] = [(np.int64(30), np.int64(30)), (np.int32(1), 58), (np.uint8(3), 4)]
+    for centre in centres:
+        m = PheromoneMap(Grid(), values=values)
+        m.merge_patch((31, 31), np.full((5, 5), 40, dtype=np.uint8))  # pending, then eager
+        codes = rng.integers(0, 64, (5, 5))
+        m.merge_dequantised(centre, dequantised_patch(tuple(codes.ravel().tolist())))
+        ref: Ref = values.tolist()
+        ref_merge(ref, (31, 31), np.full((5, 5), 40).tolist())
+        ref_merge(ref, (int(centre[0]), int(centre[1])), codes.tolist())
+        assert_bitwise_equal(m.values, ref)
+
+
+def test_a_fortran_ordered_start_map_still_merges() -> None:
+    # The queue is applied through a flat view of the map: the map must be C-ordered.
+    values = np.asfortranarray(random_values(np.random.default_rng(14), 60, 60))
+    m = PheromoneMap(Grid(), values=values)
+    codes = np.full((5, 5), 63, dtype=np.uint8)
+    m.merge_patch((10, 20), codes)
+    ref: Ref = values.tolist()
+    ref_merge(ref, (10, 20), codes.tolist())
+    assert_bitwise_equal(m.values, ref)
+
+
+@settings(max_examples=150, deadline=None)
+@given(nx=st.integers(1, 9), ny=st.integers(1, 9), seed=st.integers(0, 2**32 - 1))
+def test_merges_piled_up_between_reads_match_reference(nx: int, ny: int, seed: int) -> None:
+    # As run_against_reference, but with runs of merges and deposits between reads, and
+    # each read through one (random) method.
+    rng = np.random.default_rng(seed)
+    grid = Grid(nx * 100.0, ny * 100.0, 100.0)
+    values = random_values(rng, ny, nx)
+    m = PheromoneMap(grid, evaporation=0.1, diffusion=0.2, values=values)
+    ref: Ref = values.tolist()
+    for _ in range(40):
+        op = rng.integers(0, 8)
+        cell = (int(rng.integers(-4, nx + 4)), int(rng.integers(-4, ny + 4)))
+        if op <= 3:
+            codes = rng.integers(0, 64, (5, 5))
+            m.merge_dequantised(cell, dequantised_patch(tuple(codes.ravel().tolist())))
+            ref_merge(ref, cell, codes.tolist())
+        elif op == 4:
+            m.deposit(cell)
+            ref_deposit(ref, cell)
+        elif op == 5:
+            m.evaporate_and_diffuse(cell)
+            ref = ref_step(ref, 0.1, 0.2)
+            ref_deposit(ref, cell)
+        elif op == 6:
+            assert m.extract_patch(cell).tolist() == ref_extract(ref, cell)
+        else:
+            cells = [(x, y) for x in range(-1, nx + 1) for y in range(-1, ny + 1)]
+            fresh = PheromoneMap(grid, values=np.array(ref))
+            assert_bitwise_equal(np.array(m.smoothed_at(cells)), np.array(fresh.smoothed_at(cells)))
+    assert_bitwise_equal(m.values, ref)
+
+
+def test_dequantised_patch_is_dequantise_memoised_and_read_only() -> None:
+    codes = tuple(range(0, 63, 2)[:25])
+    patch = dequantised_patch(codes)
+    want = dequantise(np.array(codes).reshape(5, 5))
+    assert_bitwise_equal(patch, want)
+    assert dequantised_patch(tuple(codes)) is patch  # one look-up per distinct patch
+    assert not patch.flags.writeable
+    ends = dequantised_patch((0,) * 24 + (63,))
+    assert ends[0, 0] == 0.0 and ends[4, 4] == 1.0
+
+
+@pytest.mark.parametrize("codes", [(64,) * 25, (-1,) + (0,) * 24, (300,) * 25, (1,) * 24])
+def test_dequantised_patch_rejects_bad_codes(codes: tuple[int, ...]) -> None:
+    with pytest.raises(ValueError, match="dequantised_patch"):
+        dequantised_patch(codes)
+
+
+def test_merge_heard_merges_the_hello_patch_as_merge_patch_does() -> None:
+    rng = np.random.default_rng(15)
+    values = random_values(rng, 60, 60)
+    heard, direct = PheromoneMap(Grid(), values=values), PheromoneMap(Grid(), values=values)
+    for centre in [(30, 15), (0, 59), (58, 1), (-3, -3)]:
+        patch = tuple(int(c) for c in rng.integers(0, 64, 25))
+        hello = Hello(7, 1.0, (0.0, 0.0), (0.0, 0.0), centre, patch, 2, 80.0, 1)
+        merge_heard(heard, hello, False, Counter())
+        direct.merge_patch(centre, hello.patch_array())
+    assert_bitwise_equal(heard.values, direct.values)

@@ -22,7 +22,7 @@ from uav_agent.mesh.packet_types import (
 )
 from uav_agent.mesh.pheromone_map import PheromoneMapShare
 from uav_agent.mesh.routing_packets import CONTROL_DECODERS, ControlPacket
-from uav_agent.mobility.pheromone import PheromoneMap, dequantise, quantise
+from uav_agent.mobility.pheromone import PheromoneMap, dequantise, dequantised_patch, quantise
 
 log = logging.getLogger(__name__)
 
@@ -73,7 +73,8 @@ def merge_heard(
 ) -> None:
     """Fold a neighbour's pheromone into ours: its Hello's patch, or its whole map."""
     if isinstance(packet, Hello):
-        pheromone.merge_patch(packet.patch_centre_cell, packet.patch_array())
+        # The same Hello reaches every receiver: its values are looked up once (memoised).
+        pheromone.merge_dequantised(packet.patch_centre_cell, dequantised_patch(packet.patch))
     elif whole_map:
         pheromone.merge_map(dequantise(packet.codes))
     else:

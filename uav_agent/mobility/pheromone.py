@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Sequence
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -45,6 +46,10 @@ _CODE_HI = 1.0 * QUANT_LEVELS + _QUANT_EPS
 _DEQUANTISED: FloatGrid = np.arange(QUANT_LEVELS + 1, dtype=np.float64) / QUANT_LEVELS
 _DEQUANTISED.flags.writeable = False
 _UINT8 = np.dtype(np.uint8)
+_PATCH_CELLS = PATCH_SIZE * PATCH_SIZE
+# Deferred merges are applied once this many are pending even if nothing reads the map, so
+# that a map nobody reads (or evaporates) does not pile them up.
+_MAX_PENDING = 64
 
 
 def quantise(values: NDArray[np.floating] | float) -> NDArray[np.uint8]:
@@ -61,6 +66,52 @@ def quantise(values: NDArray[np.floating] | float) -> NDArray[np.uint8]:
 def dequantise(codes: NDArray[np.integer]) -> FloatGrid:
     """Values for 6-bit codes (``code / 63``)."""
     return np.asarray(codes, dtype=np.float64) / QUANT_LEVELS
+
+
+@lru_cache(maxsize=1024)
+def dequantised_patch(codes: tuple[int, ...]) -> FloatGrid:
+    """The values of a Hello's 25 patch codes as a read-only 5 x 5 array (``[dy + 2, dx + 2]``).
+
+    Bitwise :func:`dequantise` of the codes. Memoised: a broadcast Hello reaches every
+    receiver as the same codes, so the table look-up is done once per patch, not once per
+    receiver (the result is shared, hence read-only).
+    """
+    if len(codes) != _PATCH_CELLS:
+        raise ValueError(f"dequantised_patch: {len(codes)} codes != {_PATCH_CELLS}")
+    try:
+        # bytes() takes exactly the ints 0..255; an index of 64 or more makes take() raise.
+        patch = _DEQUANTISED.take(np.frombuffer(bytes(codes), dtype=np.uint8))
+    except (IndexError, ValueError):
+        patch = None
+    if patch is None:
+        raise ValueError("dequantised_patch: codes must lie in 0..63")
+    patch = patch.reshape(PATCH_SIZE, PATCH_SIZE)
+    patch.flags.writeable = False
+    return patch
+
+
+@lru_cache(maxsize=4096)
+def _patch_cells(
+    cx: int, cy: int, nx: int, ny: int
+) -> tuple[NDArray[np.intp], tuple[slice, slice] | None] | None:
+    """Where a 5 x 5 patch centred on ``(cx, cy)`` lands on an ``(ny, nx)`` map.
+
+    ``(flat, part)``: ``flat`` holds the flat (C order) map index of each on-map cell of the
+    patch, in the order of ``patch[part].ravel()`` (``part`` None: the whole patch is on the
+    map). None when no cell of the patch is on the map. The same cells as ``_window``.
+    Flat, because concatenating 1-D arrays costs half what flattening 2-D ones does.
+    """
+    x0, x1 = max(cx - PATCH_RADIUS, 0), min(cx + PATCH_RADIUS + 1, nx)
+    y0, y1 = max(cy - PATCH_RADIUS, 0), min(cy + PATCH_RADIUS + 1, ny)
+    if x0 >= x1 or y0 >= y1:
+        return None
+    rows = np.arange(y0, y1, dtype=np.intp)[:, None] * nx
+    flat = (rows + np.arange(x0, x1, dtype=np.intp)).ravel()
+    flat.flags.writeable = False
+    if flat.size == _PATCH_CELLS:
+        return flat, None
+    ox, oy = cx - PATCH_RADIUS, cy - PATCH_RADIUS
+    return flat, (slice(y0 - oy, y1 - oy), slice(x0 - ox, x1 - ox))
 
 
 def neighbour_sum(values: FloatGrid) -> FloatGrid:
@@ -99,9 +150,27 @@ class PheromoneMap:
         evaporation: E, the fraction lost per second.
         diffusion: D, the fraction spread to the 8 neighbours per second.
         values: optional initial values, shape ``grid.shape``; copied and clipped to [0, 1].
+
+    Patch merges are deferred: :meth:`merge_patch` and :meth:`merge_dequantised` queue the
+    patch, and every method that reads the values (or changes them other than by ``deposit``)
+    first applies the queue in one ``np.maximum.at``. That is exact: the queue is applied in
+    the order of the merges, so each cell goes through the same ``np.maximum`` calls in the
+    same order, and the only thing that may come between (a deposit, which sets 1.0)
+    commutes with a max against a value <= 1.0. So every read gives the very floats of
+    merging at once. A UAV hears about four Hellos between two evaporation steps: one
+    numpy call for the four instead of four.
     """
 
-    __slots__ = ("_dims", "_dims_grid", "_values", "diffusion", "evaporation", "grid")
+    __slots__ = (
+        "_dims",
+        "_dims_grid",
+        "_pending_cells",
+        "_pending_values",
+        "_values",
+        "diffusion",
+        "evaporation",
+        "grid",
+    )
 
     def __init__(
         self,
@@ -120,25 +189,42 @@ class PheromoneMap:
         if values is None:
             self._values: FloatGrid = np.zeros(grid.shape, dtype=np.float64)
         else:
-            arr = np.array(values, dtype=np.float64)
+            # C order: _apply_pending indexes the map flat, through a view.
+            arr = np.array(values, dtype=np.float64, order="C")
             if arr.shape != grid.shape:
                 raise ValueError(f"PheromoneMap: values shape {arr.shape} != {grid.shape}")
             self._values = np.clip(arr, 0.0, 1.0)
+        # Deferred patch merges (see the class docstring): flat map indices and the values
+        # to max into them (1-D arrays), in the order the merges were made.
+        self._pending_cells: list[NDArray[np.intp]] = []
+        self._pending_values: list[FloatGrid] = []
 
     @property
     def values(self) -> FloatGrid:
-        """A read-only view of the map, indexed ``[iy, ix]``."""
+        """A read-only view of the map, indexed ``[iy, ix]``.
+
+        It shows the map as it is now; later patch merges reach it only once another read
+        (or an evaporation step, which replaces the array) applies them.
+        """
+        if self._pending_cells:
+            self._apply_pending()
         view = self._values.view()
         view.flags.writeable = False
         return view
 
     def value(self, cell: Cell) -> float:
         """Raw value at an on-map cell."""
+        if self._pending_cells:
+            self._apply_pending()
         ix, iy = cell
         return float(self._values[iy, ix])
 
     def deposit(self, cell: Cell) -> None:
-        """The UAV entered ``cell``: set it to 1.0 (set, not add). Off-map cells are ignored."""
+        """The UAV entered ``cell``: set it to 1.0 (set, not add). Off-map cells are ignored.
+
+        Pending merges need not be applied first: they max in values <= 1.0, which leave
+        a 1.0 as it is, whichever comes first.
+        """
         ix, iy = cell
         nx, ny = self._size()  # grid.cell_in_map, without its per-call nx / ny arithmetic
         if 0 <= ix < nx and 0 <= iy < ny:
@@ -155,6 +241,8 @@ class PheromoneMap:
         ``(1 - E) * ((1 - D) * P + (D / 8) * neighbour_sum(P))`` (so bitwise the same map),
         done in preallocated buffers (see :class:`_DiffusionBuffers`).
         """
+        if self._pending_cells:
+            self._apply_pending()
         e, d = self.evaporation, self.diffusion
         prev = self._values
         self._values = _diffusion_buffers(prev.shape).step(prev, 1.0 - e, 1.0 - d, d / 8.0)
@@ -167,6 +255,8 @@ class PheromoneMap:
         Off-map cells read as code 0, which a max-merge ignores. Same codes as
         :func:`quantise` of the window (see ``_CODE_LO`` for why the clamp comes last).
         """
+        if self._pending_cells:
+            self._apply_pending()
         window = self._interior_window(centre)
         if window is not None:
             scaled = window * QUANT_LEVELS
@@ -189,8 +279,7 @@ class PheromoneMap:
         if arr.dtype != _UINT8:  # not what Hello.patch_array gives: the general path
             if arr.min() < 0 or arr.max() > QUANT_LEVELS:
                 raise ValueError("merge_patch: codes must lie in 0..63")
-            ys, xs, py, px = self._window(centre)
-            self._values[ys, xs] = np.maximum(self._values[ys, xs], dequantise(arr[py, px]))
+            self._merge_now(centre, dequantise(arr))
             return
         try:
             patch = _DEQUANTISED.take(arr)  # bitwise dequantise(arr); uint8 is never < 0
@@ -198,19 +287,61 @@ class PheromoneMap:
             patch = None
         if patch is None:
             raise ValueError("merge_patch: codes must lie in 0..63")
-        window = self._interior_window(centre)
-        if window is not None:
-            np.maximum(window, patch, out=window)
+        self.merge_dequantised(centre, patch)
+
+    def merge_dequantised(self, centre: Cell, patch: FloatGrid) -> None:
+        """Merge a 5 x 5 patch of values, such as :func:`dequantised_patch` gives, centred on
+        ``centre`` (element-wise max; cells off this map are dropped).
+
+        The values must lie in ``[0, 1]`` (see the class docstring). ``patch`` is kept, not
+        copied, until the merge is applied: it must not change (a read-only array is best).
+        """
+        cx, cy = centre
+        if type(cx) is not int or type(cy) is not int:
+            # numpy integers (whose arithmetic can wrap around): merge_patch's general path
+            self._merge_now(centre, patch)
             return
+        nx, ny = self._size()
+        cells = _patch_cells(cx, cy, nx, ny)
+        if cells is None:
+            return
+        flat, part = cells
+        self._pending_cells.append(flat)
+        self._pending_values.append(patch.ravel() if part is None else patch[part].ravel())
+        if len(self._pending_cells) >= _MAX_PENDING:
+            self._apply_pending()
+
+    def _merge_now(self, centre: Cell, patch: FloatGrid) -> None:
+        """Max ``patch`` into the map at once, clipped to the map by ``_window``."""
+        if self._pending_cells:
+            self._apply_pending()  # keeps the merges in order (not needed, but plain)
         ys, xs, py, px = self._window(centre)
-        window = self._values[ys, xs]
-        np.maximum(window, patch[py, px], out=window)
+        self._values[ys, xs] = np.maximum(self._values[ys, xs], patch[py, px])
+
+    def _apply_pending(self) -> None:
+        """Apply the deferred patch merges, in the order they were made.
+
+        ``np.maximum.at`` maxes each value into its cell in turn, so a cell that several
+        patches cover gets the same ``maximum(maximum(v, a), b)`` as merging them one by
+        one. ``_values`` is always C-contiguous (built by zeros, clip or copy), so the
+        reshape is a view of it.
+        """
+        cells, values = self._pending_cells, self._pending_values
+        flat = self._values.reshape(-1)
+        if len(cells) == 1:
+            np.maximum.at(flat, cells[0], values[0])
+        else:
+            np.maximum.at(flat, np.concatenate(cells), np.concatenate(values))
+        cells.clear()
+        values.clear()
 
     def merge_map(self, other: NDArray[np.floating]) -> None:
         """Whole-map merge (the authors' code): element-wise max with another map."""
         arr = np.asarray(other, dtype=np.float64)
         if arr.shape != self.grid.shape:
             raise ValueError(f"merge_map: shape {arr.shape} != {self.grid.shape}")
+        if self._pending_cells:
+            self._apply_pending()
         np.maximum(self._values, np.clip(arr, 0.0, 1.0), out=self._values)
 
     def scoring_map(self, mask: BoolGrid | None = None) -> FloatGrid:
@@ -219,6 +350,8 @@ class PheromoneMap:
         ``mask`` (shape ``grid.shape``, True = masked) zeroes cells *before* smoothing: the
         paper's ``P = P_R (x) A``, the TC-Pipe attraction.
         """
+        if self._pending_cells:
+            self._apply_pending()
         base = self._values
         if mask is not None:
             if mask.shape != self.grid.shape:
@@ -244,6 +377,8 @@ class PheromoneMap:
         """
         if mask is not None and mask.shape != self.grid.shape:
             raise ValueError(f"scoring_map: mask shape {mask.shape} != {self.grid.shape}")
+        if self._pending_cells:
+            self._apply_pending()
         values = self._values
         nx, ny = self._size()
         out: list[float] = []
@@ -269,6 +404,8 @@ class PheromoneMap:
 
     def copy(self) -> PheromoneMap:
         """An independent copy."""
+        if self._pending_cells:
+            self._apply_pending()
         return PheromoneMap(self.grid, self.evaporation, self.diffusion, self._values)
 
     def _window(self, centre: Cell) -> tuple[slice, slice, slice, slice]:
