@@ -201,21 +201,22 @@ class UavAgent(MeshNode):
             wp_cell = self.target_cell
         elif self.waypoint is not None and grid.in_map(*self.waypoint):
             wp_cell = grid.cell_of(*self.waypoint)
+        # Positional, in Hello's field order (one per Hello sent; keywords cost more).
         return Hello(
-            node_id=self.node_id,
-            send_time_s=now,
-            position=tel.position,
-            velocity=tel.velocity,
-            patch_centre_cell=centre,
-            patch=patch_from_array(self.pheromone.extract_patch(centre)),
-            hop_count=self.neighbours.hop_count(now),
-            energy_pct=_energy_pct(tel),
-            il=self.routing.interfering_links(now),
-            next_waypoint_cell=wp_cell,
-            mask=self.routing.mask(now),
-            neighbours=tuple(self.routing.neighbour_list(now)),
-            monitoring_target=self.role is Role.TARGET,
-            bs_seq=self.neighbours.bs_seq(now),
+            self.node_id,
+            now,
+            tel.position,
+            tel.velocity,
+            centre,
+            patch_from_array(self.pheromone.extract_patch(centre)),
+            self.neighbours.hop_count(now),
+            _energy_pct(tel),
+            self.routing.interfering_links(now),
+            wp_cell,
+            self.routing.mask(now),
+            tuple(self.routing.neighbour_list(now)),
+            self.role is Role.TARGET,
+            self.neighbours.bs_seq(now),
         )
 
     # --- outputs ----------------------------------------------------------------------------

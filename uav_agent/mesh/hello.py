@@ -70,6 +70,7 @@ from uav_agent.mesh.packet_types import (
 )
 from uav_agent.mobility.grid import Cell, Vec2
 from uav_agent.mobility.mask import MaskOrientation
+from uav_agent.values import fast_frozen_init
 
 HOP_INFINITE = 255
 """Wire value of "no route to the BS"."""
@@ -126,6 +127,7 @@ _PACK_STEPS, _UNPACK_STEPS = _swar_steps()
 _CODE_HIGH_BITS = int.from_bytes(b"\xc0" * PATCH_CELLS, "big")  # set in a byte iff code > 63
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class MaskAnnouncement:
     """A TC-Pipe pheromone mask announced by a node on an active route."""
@@ -134,6 +136,7 @@ class MaskAnnouncement:
     orientation: MaskOrientation
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class NeighbourEntry:
     """One entry of the per-neighbour list (sent by nodes next to an active route).
@@ -153,6 +156,7 @@ class NeighbourEntry:
     link_active: bool
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class Hello:
     """A Hello. Values are SI; encoding quantises them (see the module docstring).
@@ -465,21 +469,22 @@ class Hello:
                 entries.append(
                     NeighbourEntry(nb_id, llt / 10.0, nb_energy / 100.0, nb_il, nb_flags == 1)
                 )
+        # Positional, in field order (one Hello per packet heard; keywords cost more).
         return cls(
-            node_id=node_id,
-            send_time_s=send_time / 1000.0,
-            position=(pos_e / 100.0, pos_n / 100.0),
-            velocity=(vel_e / 100.0, vel_n / 100.0),
-            patch_centre_cell=(c_x, c_y),
-            patch=patch,
-            hop_count=None if hop == HOP_INFINITE else hop,
-            energy_pct=energy / 100.0,
-            il=il,
-            next_waypoint_cell=next_wp,
-            mask=mask,
-            neighbours=tuple(entries),
-            monitoring_target=(flags & _FLAG_TARGET) != 0,
-            bs_seq=bs_seq,
+            node_id,
+            send_time / 1000.0,
+            (pos_e / 100.0, pos_n / 100.0),
+            (vel_e / 100.0, vel_n / 100.0),
+            (c_x, c_y),
+            patch,
+            None if hop == HOP_INFINITE else hop,
+            energy / 100.0,
+            il,
+            next_wp,
+            mask,
+            tuple(entries),
+            (flags & _FLAG_TARGET) != 0,
+            bs_seq,
         )
 
     @classmethod

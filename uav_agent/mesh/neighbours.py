@@ -42,6 +42,7 @@ import numpy as np
 from uav_agent.mesh.hello import Hello
 from uav_agent.mobility.grid import Grid
 from uav_agent.mobility.records import NeighbourView
+from uav_agent.values import fast_frozen_init
 
 _log = logging.getLogger(__name__)
 _expires_at = attrgetter("expires_at_s")
@@ -116,6 +117,7 @@ def hello_interval(rng: random.Random | np.random.Generator, params: NeighbourPa
     return float(rng.uniform(lo, hi))
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class NeighbourRecord:
     """A neighbour's latest Hello and when it was heard (receiver's clock)."""

@@ -13,7 +13,7 @@ array is drawn with ``origin="lower"``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 Cell = tuple[int, int]
 """A grid cell ``(ix, iy)``; may lie off the map where a function says so."""
@@ -35,6 +35,11 @@ class Grid:
     width_m: float = 6000.0
     height_m: float = 6000.0
     cell_m: float = 100.0
+    # Worked out once: cell checks read them for every candidate, patch and Hello.
+    nx: int = field(init=False, repr=False, compare=False)
+    """Number of cells east-west."""
+    ny: int = field(init=False, repr=False, compare=False)
+    """Number of cells north-south."""
 
     def __post_init__(self) -> None:
         if not (self.width_m > 0 and self.height_m > 0 and self.cell_m > 0):
@@ -43,16 +48,8 @@ class Grid:
             cells = extent / self.cell_m
             if abs(cells - round(cells)) > 1e-9:
                 raise ValueError(f"Grid: {name}={extent} is not a multiple of cell_m")
-
-    @property
-    def nx(self) -> int:
-        """Number of cells east-west."""
-        return round(self.width_m / self.cell_m)
-
-    @property
-    def ny(self) -> int:
-        """Number of cells north-south."""
-        return round(self.height_m / self.cell_m)
+        object.__setattr__(self, "nx", round(self.width_m / self.cell_m))
+        object.__setattr__(self, "ny", round(self.height_m / self.cell_m))
 
     @property
     def shape(self) -> tuple[int, int]:

@@ -14,8 +14,10 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from uav_agent.mobility.grid import Cell, Vec2
+from uav_agent.values import fast_frozen_init
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class OwnState:
     """The deciding UAV's own state.
@@ -43,6 +45,7 @@ class OwnState:
         )
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class NeighbourView:
     """What a UAV knows of one neighbour, from that neighbour's last Hello.
@@ -116,6 +119,7 @@ class Reason(StrEnum):
     """Random-waypoint baseline: a new uniformly random cell."""
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class CandidateScore:
     """One scored candidate waypoint (for the decision log).
@@ -143,6 +147,7 @@ class CandidateScore:
     bs_connected: bool = False
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class Decision:
     """A model's answer: where to fly, and why.

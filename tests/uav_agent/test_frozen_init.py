@@ -1,0 +1,205 @@
+"""fast_frozen_init: the value types it speeds up behave exactly like plain frozen dataclasses."""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+from dataclasses import dataclass
+from typing import Any
+
+import pytest
+
+from uav_agent.mesh.hello import Hello, MaskAnnouncement, NeighbourEntry
+from uav_agent.mesh.neighbours import NeighbourRecord
+from uav_agent.mobility.mask import MaskOrientation
+from uav_agent.mobility.records import (
+    CandidateScore,
+    Decision,
+    NeighbourView,
+    OwnState,
+    Reason,
+)
+from uav_agent.values import fast_frozen_init
+
+_HELLO = Hello(3, 1.5, (10.0, 20.0), (1.0, -2.0), (4, 5), tuple(range(25)), 2, 80.0, 1)
+_ENTRY = NeighbourEntry(9, 12.5, 55.0, 2, True)
+
+# Each type with the positional arguments of a full and of a minimal construction.
+CASES: list[tuple[type, tuple[Any, ...], tuple[Any, ...]]] = [
+    (
+        Hello,
+        (
+            3,
+            1.5,
+            (10.0, 20.0),
+            (1.0, -2.0),
+            (4, 5),
+            tuple(range(25)),
+            None,
+            80.0,
+            1,
+            (6, 7),
+            MaskAnnouncement((8, 9), MaskOrientation.NORTH_SOUTH),
+            (_ENTRY,),
+            True,
+            42,
+        ),
+        (3, 1.5, (10.0, 20.0), (1.0, -2.0), (4, 5), tuple(range(25)), 2, 80.0, 1),
+    ),
+    (NeighbourEntry, (9, 12.5, 55.0, 2, True), (9, 12.5, 55.0, 2, False)),
+    (MaskAnnouncement, ((1, 2), MaskOrientation.EAST_WEST), ((3, 4), MaskOrientation.NORTH_SOUTH)),
+    (NeighbourRecord, (_HELLO, 4.0, 8.0), (_HELLO, 0.0, 4.0)),
+    (
+        NeighbourView,
+        (5, (1.0, 2.0), (3.0, 4.0), 7.5, (9.0, 9.0), 3),
+        (5, (1.0, 2.0), (0.0, 0.0), 0.0, None, None),
+    ),
+    (OwnState, (1, (2.0, 3.0), 0.5, 20.0, (4.0, 5.0)), (1, (2.0, 3.0), 0.5, 20.0)),
+    (
+        CandidateScore,
+        (2, (3, 4), (5.0, 6.0), True, 0.25, 1.5, 0.5, 0.375, True),
+        (0, (-1, 0), (-0.5, 0.5), False, 1.0),
+    ),
+    (
+        Decision,
+        (
+            (1.0, 2.0),
+            Reason.BEST_CONNECTED,
+            (CandidateScore(0, (0, 0), (0.5, 0.5), True, 0.0),),
+            0,
+            7,
+        ),
+        ((1.0, 2.0), Reason.KEEP),
+    ),
+]
+IDS = [cls.__name__ for cls, _, _ in CASES]
+
+
+def _plain_twin(cls: type) -> type:
+    """The same fields as a plain frozen slotted dataclass (the generated ``__init__``)."""
+    spec = [
+        (f.name, f.type)
+        if f.default is dataclasses.MISSING
+        else (f.name, f.type, dataclasses.field(default=f.default))
+        for f in dataclasses.fields(cls)
+    ]
+    return dataclasses.make_dataclass(cls.__name__, spec, frozen=True, slots=True)
+
+
+@pytest.mark.parametrize(("cls", "full", "minimal"), CASES, ids=IDS)
+def test_same_values_equality_hash_and_repr_as_a_plain_dataclass(
+    cls: type, full: tuple[Any, ...], minimal: tuple[Any, ...]
+) -> None:
+    twin = _plain_twin(cls)
+    for args in (full, minimal):
+        fast, plain = cls(*args), twin(*args)
+        assert dataclasses.astuple(fast) == dataclasses.astuple(plain)
+        assert repr(fast) == repr(plain)
+        assert hash(fast) == hash(plain)
+        assert fast == cls(*args)
+        assert hash(fast) == hash(cls(*args))
+        names = [f.name for f in dataclasses.fields(cls)]
+        # Keywords in any order build the same value.
+        assert cls(**dict(reversed(list(zip(names, args, strict=False))))) == fast
+    assert cls(*full) != cls(*minimal)
+
+
+@pytest.mark.parametrize(("cls", "full", "minimal"), CASES, ids=IDS)
+def test_same_signature_as_a_plain_dataclass(
+    cls: type, full: tuple[Any, ...], minimal: tuple[Any, ...]
+) -> None:
+    init, plain_init = vars(cls)["__init__"], vars(_plain_twin(cls))["__init__"]
+    assert inspect.signature(init) == inspect.signature(plain_init)
+    assert init.__qualname__ == f"{cls.__qualname__}.__init__"
+
+
+@pytest.mark.parametrize(("cls", "full", "minimal"), CASES, ids=IDS)
+def test_still_immutable_and_slotted(
+    cls: type, full: tuple[Any, ...], minimal: tuple[Any, ...]
+) -> None:
+    obj = cls(*full)
+    first = dataclasses.fields(cls)[0].name
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(obj, first, minimal[0])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        delattr(obj, first)
+    with pytest.raises((AttributeError, TypeError)):
+        setattr(obj, "not_a_field", 1)  # noqa: B010 - any name, not a typed attribute
+    assert not hasattr(obj, "__dict__")
+    assert getattr(obj, first) == full[0]
+    # replace goes through __init__ with keywords.
+    assert dataclasses.replace(obj, **{first: minimal[0]}) == cls(minimal[0], *full[1:])
+
+
+@pytest.mark.parametrize(("cls", "full", "minimal"), CASES, ids=IDS)
+def test_bad_arguments_raise_like_a_plain_dataclass(
+    cls: type, full: tuple[Any, ...], minimal: tuple[Any, ...]
+) -> None:
+    twin = _plain_twin(cls)
+    calls: list[tuple[tuple[Any, ...], dict[str, Any]]] = [
+        (minimal[:-1], {}),
+        ((*full, 0), {}),
+        (minimal, {"no_such_field": 0}),
+        (minimal, {dataclasses.fields(cls)[0].name: 0}),
+    ]
+    for args, kwargs in calls:
+        with pytest.raises(TypeError) as fast_error:
+            cls(*args, **kwargs)
+        with pytest.raises(TypeError) as plain_error:
+            twin(*args, **kwargs)
+        assert str(fast_error.value) == str(plain_error.value)
+
+
+def test_refuses_what_it_cannot_build_the_same() -> None:
+    with pytest.raises(TypeError, match="frozen, slotted"):
+
+        @fast_frozen_init
+        @dataclass(slots=True)
+        class Mutable:
+            a: int
+
+    with pytest.raises(TypeError, match="frozen, slotted"):
+
+        @fast_frozen_init
+        @dataclass(frozen=True)
+        class NoSlots:
+            a: int
+
+    with pytest.raises(TypeError, match="__post_init__"):
+
+        @fast_frozen_init
+        @dataclass(frozen=True, slots=True)
+        class PostInit:
+            a: int
+
+            def __post_init__(self) -> None:
+                pass
+
+    with pytest.raises(TypeError, match="plain fields"):
+
+        @fast_frozen_init
+        @dataclass(frozen=True, slots=True)
+        class Factory:
+            a: tuple[int, ...] = dataclasses.field(default_factory=tuple)
+
+    with pytest.raises(TypeError, match="plain fields"):
+
+        @fast_frozen_init
+        @dataclass(frozen=True, slots=True)
+        class NotInInit:
+            a: int = dataclasses.field(default=0, init=False)
+
+    with pytest.raises(TypeError, match="cannot reproduce"):
+
+        @fast_frozen_init
+        @dataclass(frozen=True, slots=True, kw_only=True)
+        class KeywordsOnly:
+            a: int
+
+    with pytest.raises(TypeError, match="cannot reproduce"):
+
+        @fast_frozen_init
+        @dataclass(frozen=True, slots=True)
+        class WithInitVar:
+            a: int
+            b: dataclasses.InitVar[int]
