@@ -43,6 +43,7 @@ class RangeGate:
         "_positions",
         "_r2",
         "_receivers",
+        "_scratch",
         "rebuilds",
     )
 
@@ -63,6 +64,7 @@ class RangeGate:
         self._list_radius = r + s
         self._half_skin2 = (0.5 * s) ** 2
         self._built_at: npt.NDArray[np.float64] | None = None
+        self._scratch = np.empty(0)
         self._candidates: list[npt.NDArray[np.intp]] = []
         self._receivers: dict[int, list[int]] = {}
         self._checked = False
@@ -110,10 +112,14 @@ class RangeGate:
         """Draw the lists up again if some live node has moved more than half the skin."""
         self._checked = True
         built = self._built_at
-        if built is not None and len(built) == len(self._positions):
-            moved = self._positions - built
-            moved2 = moved[:, 0] * moved[:, 0] + moved[:, 1] * moved[:, 1]
-            if float(np.max(moved2, where=self._alive, initial=0.0)) <= self._half_skin2:
+        if built is not None and built.shape == self._positions.shape:
+            # The largest squared step along an axis bounds the distance moved (squared) to
+            # within a factor 2: a cheap test, that at worst rebuilds a little early. Dead
+            # nodes stay put, so they trigger at most one rebuild.
+            moved = self._scratch
+            np.subtract(self._positions, built, out=moved)
+            np.multiply(moved, moved, out=moved)
+            if 2.0 * float(moved.max()) <= self._half_skin2:
                 return
         self._build()
 
@@ -128,4 +134,5 @@ class RangeGate:
         bounds = np.searchsorted(src, np.arange(n + 1)).tolist()
         self._candidates = [dst[bounds[k] : bounds[k + 1]] for k in range(n)]
         self._built_at = self._positions.copy()
+        self._scratch = np.empty_like(self._built_at)
         self.rebuilds += 1
