@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["IntArray", "SpatialIndex", "components", "neighbours_within", "pairs_within"]
+__all__ = ["IntArray", "components", "neighbours_within", "pairs_within"]
 
 IntArray = NDArray[np.intp]
 """An array of node indices (or labels)."""
@@ -207,60 +207,3 @@ def components(n: int, i: ArrayLike, j: ArrayLike) -> IntArray:
     # Roots are the smallest members, so sorted unique roots number components by them.
     _, labels = np.unique(parent, return_inverse=True)
     return labels.astype(np.intp).reshape(n)
-
-
-class SpatialIndex:
-    """The live points binned once into cells of size R, for many "who is within R" queries.
-
-    Built once per instant (the engine builds one whenever frames are sent) and queried once
-    per frame: a query reads only the 9 bins around its point, so its cost does not grow
-    with the number of nodes outside that neighbourhood.
-    """
-
-    __slots__ = ("_idx", "_origin", "_pts", "_r", "_r2", "_size", "_skey", "_stride")
-
-    def __init__(self, positions: ArrayLike, radius: float, alive: ArrayLike | None = None) -> None:
-        pts = _as_points(positions)
-        self._r = _check_radius(radius)
-        self._r2 = self._r * self._r
-        idx = _selected(len(pts), alive)
-        sel = pts[idx]
-        if not np.all(np.isfinite(sel)):
-            raise ValueError("positions of the selected points must be finite")
-        self._size = self._r * (1.0 + _BIN_SLACK)
-        bins = np.floor(sel / self._size) if len(sel) else np.zeros((0, 2))
-        self._origin = bins.min(axis=0) if len(sel) else np.zeros(2)
-        bins = bins - self._origin
-        self._stride = int(bins[:, 1].max() + 3.0) if len(sel) else 3
-        key = bins[:, 0].astype(np.int64) * self._stride + bins[:, 1].astype(np.int64) + 1
-        order = np.argsort(key, kind="stable")
-        self._skey = key[order]
-        self._pts = sel[order]
-        self._idx = idx[order]
-
-    def query(self, point: ArrayLike) -> IntArray:
-        """Indices (ascending) of the indexed points within R of ``point``."""
-        q = np.asarray(point, dtype=np.float64)
-        if len(self._skey) == 0:
-            return np.empty(0, dtype=np.intp)
-        b = np.floor(q / self._size) - self._origin
-        bx, by = int(b[0]), int(b[1]) + 1
-        # Bins outside the band of rows hold no point; filtering them keeps keys unaliased.
-        base = bx * self._stride + by
-        keys = np.array(
-            [
-                base + dx * self._stride + dy
-                for dx in (-1, 0, 1)
-                for dy in (-1, 0, 1)
-                if 0 <= by + dy < self._stride
-            ],
-            dtype=np.int64,
-        )
-        lo = np.searchsorted(self._skey, keys, side="left")
-        hi = np.searchsorted(self._skey, keys, side="right")
-        _, cand = _expand_ranges(lo.astype(np.intp), hi.astype(np.intp))
-        if len(cand) == 0:
-            return np.empty(0, dtype=np.intp)
-        d = self._pts[cand] - q
-        close = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= self._r2
-        return np.sort(self._idx[cand[close]]).astype(np.intp)

@@ -60,12 +60,6 @@ def _l1(gains: L1Gains, speed: FloatArray) -> FloatArray:
     return result
 
 
-def l1_distance(speed: FloatArray, period: FloatArray, damping: FloatArray) -> FloatArray:
-    """The look-ahead distance of the L1 law, metres."""
-    result: FloatArray = np.maximum(0.3183099 * damping * period * speed, _MIN_L1)
-    return result
-
-
 def track(
     pe: FloatArray,
     pn: FloatArray,

@@ -40,13 +40,8 @@ def cells_of(grid: Grid, positions: NDArray[np.float64]) -> NDArray[np.int64]:
 
     Cells are half-open like :meth:`Grid.cell_of`: the east and north edges are off the map.
     """
-    return _flat_cells(positions, grid.cell_m, grid.nx, grid.ny)
-
-
-def _flat_cells(
-    positions: NDArray[np.float64], cell_m: float, nx: int, ny: int
-) -> NDArray[np.int64]:
-    scaled = np.floor(positions / cell_m)
+    nx, ny = grid.nx, grid.ny
+    scaled = np.floor(positions / grid.cell_m)
     ix = scaled[:, 0]
     iy = scaled[:, 1]
     on_map = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
@@ -64,11 +59,7 @@ class ScanCounter:
 
     def __init__(self, grid: Grid, n_uavs: int) -> None:
         self._grid = grid
-        # Grid.nx and ny are computed properties: read them once, not at every sample.
-        self._cell_m = grid.cell_m
-        self._nx = grid.nx
-        self._ny = grid.ny
-        n_cells = self._nx * self._ny
+        n_cells = grid.nx * grid.ny
         self._last_cell = np.full(n_uavs, _OFF_MAP, dtype=np.int64)
         self._run = np.zeros(n_cells, dtype=np.int64)
         self._window = np.zeros(n_cells, dtype=np.int64)
@@ -80,7 +71,7 @@ class ScanCounter:
     ) -> None:
         """Count the scans of one sample (``in_window``: whether its time is in the window)."""
         idx = np.flatnonzero(alive)
-        cell = _flat_cells(positions[idx], self._cell_m, self._nx, self._ny)
+        cell = cells_of(self._grid, positions[idx])
         entered = (cell != _OFF_MAP) & (cell != self._last_cell[idx])
         self._last_cell[idx] = cell
         scanned = cell[entered]

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
-from gcs.spatial import SpatialIndex, components, neighbours_within, pairs_within
+from gcs.spatial import components, neighbours_within, pairs_within
 
 
 def brute_pairs(
@@ -185,28 +185,3 @@ def test_components_match_networkx(case: tuple[int, list[tuple[int, int]]]) -> N
     for label, members in enumerate(expected):
         assert sorted(np.flatnonzero(labels == label).tolist()) == members
     assert int(labels.max()) + 1 == len(expected)
-
-
-@settings(max_examples=200, deadline=None)
-@given(
-    st.lists(st.tuples(st.floats(-3000, 9000), st.floats(-3000, 9000)), min_size=0, max_size=40),
-    st.floats(50.0, 2500.0),
-    st.tuples(st.floats(-4000, 10000), st.floats(-4000, 10000)),
-    st.integers(0, 2**32 - 1),
-)
-def test_spatial_index_query_equals_brute_force(
-    points: list[tuple[float, float]], radius: float, q: tuple[float, float], seed: int
-) -> None:
-    pts = np.array(points, dtype=np.float64).reshape(-1, 2)
-    alive = np.random.default_rng(seed).random(len(pts)) < 0.8
-    index = SpatialIndex(pts, radius, alive)
-    d2 = ((pts - np.array(q)) ** 2).sum(axis=1) if len(pts) else np.zeros(0)
-    expected = [k for k in range(len(pts)) if alive[k] and d2[k] <= radius * radius]
-    assert index.query(q).tolist() == expected
-    for k in range(len(pts)):
-        got = index.query(pts[k]).tolist()
-        assert got == [
-            m
-            for m in range(len(pts))
-            if alive[m] and ((pts[m] - pts[k]) ** 2).sum() <= radius * radius
-        ]

@@ -244,15 +244,11 @@ class NeighbourTable:
         """The next expiry deadline, or None with no neighbours."""
         if not self._records:
             return None
-        earliest = self._next_expiry
-        return self._earliest() if earliest is None else earliest
+        return self._earliest()
 
     def handle_timer(self, now: float) -> tuple[int, ...]:
         """Drop the entries that have expired by ``now``; return their ids, sorted."""
-        earliest = self._next_expiry
-        if earliest is None:
-            earliest = self._earliest()
-        if now < earliest:
+        if now < self._earliest():
             return ()  # nothing lapses before the earliest deadline
         gone = tuple(n for n, r in self._records.items() if r.expires_at_s <= now)
         for n in gone:  # the dict is in id order, so these are sorted
@@ -269,10 +265,7 @@ class NeighbourTable:
         everyone = self._everyone
         if everyone is None:
             everyone = self._everyone = tuple(self._records.values())
-        earliest = self._next_expiry
-        if earliest is None:
-            earliest = self._earliest()
-        if now < earliest:
+        if now < self._earliest():
             return everyone  # none has lapsed yet
         return tuple(r for r in everyone if r.expires_at_s > now)
 

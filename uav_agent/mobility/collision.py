@@ -59,23 +59,17 @@ def avoidance_waypoint(
     """
     if not params.enabled or not neighbours:
         return None
-    lookahead = params.lookahead_s
-    t = now + lookahead
+    t = now + params.lookahead_s
     ve, vn = own.velocity
-    me = (own.position[0] + ve * lookahead, own.position[1] + vn * lookahead)
-    me_e, me_n = me
-    limit, own_id = params.distance_m, own.node_id
+    me = (own.position[0] + ve * params.lookahead_s, own.position[1] + vn * params.lookahead_s)
     best: tuple[float, int, Vec2] | None = None
     for nb in neighbours:  # one pass over the neighbour list
-        if nb.node_id == own_id:
+        if nb.node_id == own.node_id:
             continue
-        # nb.predicted_position(t), inlined (same operations): this loop is hot.
-        dt = t - nb.fix_time_s
-        (pe, pn), (we, wn) = nb.position, nb.velocity
-        them_e, them_n = pe + we * dt, pn + wn * dt
-        sep = math.hypot(me_e - them_e, me_n - them_n)
-        if sep < limit and (best is None or (sep, nb.node_id) < best[:2]):
-            best = (sep, nb.node_id, (them_e, them_n))
+        them = nb.predicted_position(t)
+        sep = math.hypot(me[0] - them[0], me[1] - them[1])
+        if sep < params.distance_m and (best is None or (sep, nb.node_id) < best[:2]):
+            best = (sep, nb.node_id, them)
     if best is None:
         return None
     sep, node_id, them = best

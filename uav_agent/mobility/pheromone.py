@@ -98,20 +98,29 @@ def _patch_cells(
 
     ``(flat, part)``: ``flat`` holds the flat (C order) map index of each on-map cell of the
     patch, in the order of ``patch[part].ravel()`` (``part`` None: the whole patch is on the
-    map). None when no cell of the patch is on the map. The same cells as ``_window``.
+    map). None when no cell of the patch is on the map (the cells of ``_patch_window``).
     Flat, because concatenating 1-D arrays costs half what flattening 2-D ones does.
     """
+    window = _patch_window(cx, cy, nx, ny)
+    if window is None:
+        return None
+    ys, xs, py, px = window
+    rows = np.arange(ys.start, ys.stop, dtype=np.intp)[:, None] * nx
+    flat = (rows + np.arange(xs.start, xs.stop, dtype=np.intp)).ravel()
+    flat.flags.writeable = False
+    return flat, (None if flat.size == _PATCH_CELLS else (py, px))
+
+
+def _patch_window(cx: int, cy: int, nx: int, ny: int) -> tuple[slice, slice, slice, slice] | None:
+    """Slices of an ``(ny, nx)`` map and of a 5 x 5 patch centred on ``(cx, cy)`` for the part
+    of the patch on the map, ``(map rows, map columns, patch rows, patch columns)``; None when
+    no cell of the patch is on the map."""
     x0, x1 = max(cx - PATCH_RADIUS, 0), min(cx + PATCH_RADIUS + 1, nx)
     y0, y1 = max(cy - PATCH_RADIUS, 0), min(cy + PATCH_RADIUS + 1, ny)
     if x0 >= x1 or y0 >= y1:
         return None
-    rows = np.arange(y0, y1, dtype=np.intp)[:, None] * nx
-    flat = (rows + np.arange(x0, x1, dtype=np.intp)).ravel()
-    flat.flags.writeable = False
-    if flat.size == _PATCH_CELLS:
-        return flat, None
     ox, oy = cx - PATCH_RADIUS, cy - PATCH_RADIUS
-    return flat, (slice(y0 - oy, y1 - oy), slice(x0 - ox, x1 - ox))
+    return slice(y0, y1), slice(x0, x1), slice(y0 - oy, y1 - oy), slice(x0 - ox, x1 - ox)
 
 
 def neighbour_sum(values: FloatGrid) -> FloatGrid:
@@ -162,8 +171,6 @@ class PheromoneMap:
     """
 
     __slots__ = (
-        "_dims",
-        "_dims_grid",
         "_pending_cells",
         "_pending_values",
         "_values",
@@ -182,8 +189,6 @@ class PheromoneMap:
         if not (0.0 <= evaporation <= 1.0 and 0.0 <= diffusion <= 1.0):
             raise ValueError("PheromoneMap: evaporation and diffusion must lie in [0, 1]")
         self.grid = grid
-        self._dims_grid = grid
-        self._dims = (grid.nx, grid.ny)
         self.evaporation = evaporation
         self.diffusion = diffusion
         if values is None:
@@ -226,8 +231,7 @@ class PheromoneMap:
         a 1.0 as it is, whichever comes first.
         """
         ix, iy = cell
-        nx, ny = self._size()  # grid.cell_in_map, without its per-call nx / ny arithmetic
-        if 0 <= ix < nx and 0 <= iy < ny:
+        if self.grid.cell_in_map(ix, iy):
             self._values[iy, ix] = 1.0
 
     def evaporate_and_diffuse(self, current_cell: Cell | None = None) -> None:
@@ -301,7 +305,7 @@ class PheromoneMap:
             # numpy integers (whose arithmetic can wrap around): merge_patch's general path
             self._merge_now(centre, patch)
             return
-        nx, ny = self._size()
+        nx, ny = self.grid.nx, self.grid.ny
         cells = _patch_cells(cx, cy, nx, ny)
         if cells is None:
             return
@@ -380,7 +384,7 @@ class PheromoneMap:
         if self._pending_cells:
             self._apply_pending()
         values = self._values
-        nx, ny = self._size()
+        nx, ny = self.grid.nx, self.grid.ny
         out: list[float] = []
         for ix, iy in cells:
             if not (0 <= ix < nx and 0 <= iy < ny):
@@ -410,19 +414,10 @@ class PheromoneMap:
 
     def _window(self, centre: Cell) -> tuple[slice, slice, slice, slice]:
         """Slices of the map and of a 5 x 5 patch for the part of the patch on the map."""
-        cx, cy = centre
-        nx, ny = self._size()
-        x0, x1 = max(cx - PATCH_RADIUS, 0), min(cx + PATCH_RADIUS + 1, nx)
-        y0, y1 = max(cy - PATCH_RADIUS, 0), min(cy + PATCH_RADIUS + 1, ny)
-        if x0 >= x1 or y0 >= y1:  # patch entirely off the map: empty slices
+        window = _patch_window(centre[0], centre[1], self.grid.nx, self.grid.ny)
+        if window is None:  # patch entirely off the map: empty slices
             return slice(0, 0), slice(0, 0), slice(0, 0), slice(0, 0)
-        ox, oy = cx - PATCH_RADIUS, cy - PATCH_RADIUS
-        return (
-            slice(y0, y1),
-            slice(x0, x1),
-            slice(y0 - oy, y1 - oy),
-            slice(x0 - ox, x1 - ox),
-        )
+        return window
 
     def _interior_window(self, centre: Cell) -> FloatGrid | None:
         """The map's 5 x 5 cells around ``centre`` (a view) if they all lie on the map, else
@@ -431,22 +426,12 @@ class PheromoneMap:
         cx, cy = centre
         if type(cx) is not int or type(cy) is not int:
             return None
-        if self.grid is not self._dims_grid:
-            self._size()
-        nx, ny = self._dims
+        nx, ny = self.grid.nx, self.grid.ny
         if PATCH_RADIUS <= cx < nx - PATCH_RADIUS and PATCH_RADIUS <= cy < ny - PATCH_RADIUS:
             return self._values[
                 cy - PATCH_RADIUS : cy + PATCH_RADIUS + 1, cx - PATCH_RADIUS : cx + PATCH_RADIUS + 1
             ]
         return None
-
-    def _size(self) -> tuple[int, int]:
-        """``(nx, ny)`` of ``self.grid``, worked out once per grid object."""
-        grid = self.grid
-        if grid is not self._dims_grid:
-            self._dims_grid = grid
-            self._dims = (grid.nx, grid.ny)
-        return self._dims
 
 
 class _DiffusionBuffers:
