@@ -61,7 +61,7 @@ CASES: dict[str, tuple[str, list[str]]] = {
     ),
     "oracle_whole_map": (
         "c2.yaml",
-        ["mobility.oracle_connectivity=true", "mobility.merge=whole-map", *_window(500, 100)],
+        ["mobility.connectivity=oracle", "mobility.merge=whole-map", *_window(500, 100)],
     ),
 }
 SEED = 3

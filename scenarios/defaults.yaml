@@ -73,6 +73,11 @@ run:
   metrics_start_s: 1000.0  # [s] >= 0
   # End of the metrics window; at most duration_s.
   metrics_end_s: 3000.0  # [s] > 0
+  # Window of the swarm metrics (Cv, F, Vf, degree, BS-connected, components): fixed =
+  # [metrics_start_s, metrics_end_s); after-targets = the metrics_end_s - metrics_start_s
+  # seconds from when the last target is found, cut at the run's end (a target never found: no
+  # window, those metrics null; no targets: fixed). Routing metrics always use the fixed window.
+  metrics_window: fixed  # [-] one of fixed, after-targets
   # Time step of the fixed-wing point-mass integration (L1 guidance holds a loiter to 1 cm at
   # 0.2 s and 40 m/s).
   physics_dt_s: 0.2  # [s] in (0, 1]
@@ -134,18 +139,41 @@ mobility:
   # BS-CAP: a UAV with no route at all heads for the BS instead of taking the unmasked best
   # score.
   return_to_bs_without_route: false  # [-] true or false
-  # BS-connectivity from the global graph of all next waypoints (BS-CAP's code) instead of local
-  # Hello knowledge; for comparison only.
-  oracle_connectivity: false  # [-] true or false
-  # ConCov: weight of the attraction; 1 - omega weighs the repulsion.
+  # BS-CAP's BS-connectivity rule: oracle = the published rule on the global graph of every
+  # UAV's next waypoint (ground truth, a simulation device; the paper's numbers come from it),
+  # distributed = planned hop counts from the UAV's own Hellos, one-hop = the earlier local
+  # rule.
+  connectivity: distributed  # [-] one of oracle, distributed, one-hop
+  # Distributed rule: a candidate counts as BS-connected within this fraction of R of a counted
+  # planned point (its Hello-borne knowledge is up to a Hello old; < 1 keeps a margin for what
+  # moved since). 0.92 came closest to the oracle (docs/bscap.md).
+  planned_range_fraction: 0.92  # [-] in (0, 1]
+  # ConCov: weight of cohesion; 1 - omega weighs exploration + separation (paper: 0.5).
   concov_omega: 0.5  # [-] in [0, 1]
-  # ConCov: attract toward the lowest-hop neighbour when it is farther than this fraction of R.
-  concov_attract_fraction: 0.6  # [-] in (0, 1]
+  # ConCov: compass directions the exploration term compares.
+  concov_explore_directions: 16  # [-] >= 1
+  # ConCov: distances along each direction at which the own pheromone map is read.
+  concov_explore_ranges_m: [200.0, 400.0, 600.0]  # [m] each > 0
+  # ConCov: bonus x cos(direction - heading) added to a direction's novelty (in [0, 1]), so a
+  # UAV holds its line over uniform ground.
+  concov_explore_persistence: 0.2  # [-] >= 0
+  # ConCov: sensing-overlap distance; neighbours closer than this repel.
+  concov_separation_m: 400.0  # [m] > 0
+  # ConCov: push of a neighbour at distance 0 (falls linearly to 0).
+  concov_separation_gain: 1.0  # [-] >= 0
   # ConCov: the map edges repel within this distance.
-  concov_edge_range_m: 300.0  # [m] >= 0
-  # ConCov: strength of the edge repulsion relative to a neighbour's.
+  concov_edge_range_m: 200.0  # [m] > 0
+  # ConCov: push of an edge at distance 0 (falls linearly to 0).
   concov_edge_gain: 2.0  # [-] >= 0
-  # ConCov: the waypoint is this far along the computed heading.
+  # ConCov: cohesion toward the lowest-hop neighbour starts when it is this fraction of R away,
+  # rising linearly to concov_cohesion_gain at R.
+  concov_cohesion_on_fraction: 0.8  # [-] in (0, 1)
+  # ConCov: cohesion also acts when that link's predicted lifetime is below this (0: distance
+  # only).
+  concov_cohesion_llt_s: 5.0  # [s] >= 0
+  # ConCov: cohesion at the range limit (or a link lifetime of 0).
+  concov_cohesion_gain: 1.0  # [-] >= 0
+  # ConCov: the waypoint is this far along the resultant force.
   concov_lookahead_m: 200.0  # [m] > 0
 
 # The periodic Hello every UAV and the BS broadcast (neighbours, pheromone, hop count).
@@ -163,6 +191,12 @@ hello:
   # A route to the BS lapses when no newer BS sequence number arrived for this many Hello
   # periods (plus the jitter). 3 flaps on chains deeper than 4 hops.
   route_timeout_periods: 4  # [-] >= 1
+  # A UAV whose next waypoint or planned hop count changed sends an extra (triggered) Hello, at
+  # least this long after its previous Hello; 0 turns triggered Hellos off.
+  triggered_gap_s: 0.5  # [s] >= 0
+  # BS-CAP's distributed rule: a neighbour's planned route counts only if it rests on a BS
+  # sequence number at most this many behind the freshest known (0: the freshest).
+  planned_seq_slack: 0  # [-] >= 0
 
 # Route discovery, route cost, pipe maintenance and topology control (paper eqs. 1-4).
 routing:
@@ -184,10 +218,20 @@ routing:
   rrep_window_s: 0.5  # [s] > 0
   # The BS answers every distinct RREQ copy arriving this long after the first.
   bs_answer_window_s: 0.1  # [s] >= 0
-  # Wait for a first RREP before a retry; doubles per retry (RFC 3561).
-  discovery_timeout_s: 1.0  # [s] > 0
+  # RFC 3561 NODE_TRAVERSAL_TIME. The wait for an RREP after attempt k of a discovery is
+  # NET_TRAVERSAL_TIME x 2^k, NET_TRAVERSAL_TIME = 2 x this x net_diameter_hops.
+  node_traversal_time_s: 0.04  # [s] > 0
+  # RFC 3561 NET_DIAMETER: the most hops an RREQ travels (RFC: 35; 15 spans the map at 1 km
+  # range with detours).
+  net_diameter_hops: 15  # [hops] >= 1
   # RREQ retries before a discovery is given up (RFC 3561: 2).
   rreq_retries: 2  # [-] >= 0
+  # Wait after a discovery is given up before the next one (RFC 3561: none; a continuous flow
+  # always has data to send).
+  discovery_holdoff_s: 0.0  # [s] >= 0
+  # Pipe: a UAV forwards an RREQ only if it is less than this much farther from the BS than the
+  # node it heard it from (0: strictly closer).
+  rreq_distance_slack_m: 250.0  # [m] >= 0
   # Lifetime of an (origin, RREQ id) entry for duplicate suppression.
   rreq_cache_s: 6.0  # [s] > 0
   # A pipe search weighs at most this many routes, fewest hops first (a dense pipe holds far
@@ -199,11 +243,25 @@ routing:
   mask_range_factor: 1.0  # [-] > 0
   # Link lifetime when relative velocity is near zero.
   llt_cap_s: 300.0  # [s] > 0
-  # En_th: under the Pipe schemes nodes at or below it neither forward RREQs nor stay on routes
-  # (AODV and Relay, the baselines, have no energy rule).
+  # En_th: under the Pipe schemes and Relay nodes at or below it neither forward RREQs nor stay
+  # on routes (AODV, the baseline, has no energy rule).
   en_th_pct: 20.0  # [%] in [0, 100]
   # delta_e = factor * per-second drain in level flight (paper: twice).
   delta_e_factor: 2.0  # [-] >= 0
+  # Relay: a relay circles its own position at this x v^2 / (g tan max_bank), the smallest
+  # radius the plane holds steadily ...
+  relay_radius_factor: 1.1  # [-] > 1
+  # Relay: ... and at least this many cells.
+  relay_min_radius_cells: 0.5  # [cells] >= 0
+  # Relay: joining its circle from the centre, a plane gets max(r, 2 r_min) + this much flight
+  # from it (fw_sim: up to 1.5 s at 15-40 m/s).
+  relay_settle_lag_s: 1.6  # [s] >= 0
+  # Relay: a route link must stay this much inside R while both ends loiter (centre distance +
+  # both reaches <= R - margin).
+  relay_link_margin_m: 50.0  # [m] >= 0
+  # Relay: a relay that carried none of its flow's data for this long leaves the role (a RERR
+  # does not release it; a lost route neighbour or low energy does).
+  relay_hold_s: 30.0  # [s] > 0
 
 # Channel, data traffic and the demand-based distributed TDMA MAC.
 radio:
@@ -226,6 +284,9 @@ radio:
   # TDMA frame: slots are shared out once a frame, and a packet crosses at most one hop a frame
   # (so delay is quantised to this per hop).
   mac_frame_s: 0.1  # [s] in (0, 1]
+  # Overload remedy: a packet queued at one node longer than this is dropped from the head (fate
+  # queue), so EDF never serves only packets too old to arrive.
+  max_hold_s: 0.5  # [s] > 0
 
 # Battery model, in percent (decision: the paper gives no numbers).
 energy:

@@ -7,7 +7,7 @@ swarm:
   uavs: 5
 targets:
   set: null
-  positions_m: [[3200, 1000], [3000, 900], [2700, 800]]
+  positions_m: [[3400, 550], [2950, 850], [2700, 800]]
 radio:
   data_rate_mbps: 1.0
 run:

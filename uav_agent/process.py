@@ -50,6 +50,7 @@ from uav_agent.core.io import Frame, Record, Telemetry
 from uav_agent.core.params import agent_params_from_scenario
 from uav_agent.core.seeds import node_seeds
 from uav_agent.core.sensor import TargetSensor
+from uav_agent.mobility.records import OracleView
 from uav_agent.sitl.holdback import Holdback
 from uav_agent.sitl.node_driver import NodeDriver
 from uav_agent.sitl.protocol import Ack, Phase, PhaseKind, Report
@@ -110,6 +111,8 @@ class AgentProcess:
         cells = [grid.cell_of(float(e), float(n)) for e, n in scenario.target_positions]
         self.driver = NodeDriver(self.agent, sensor=TargetSensor(grid.cell_m, cells))
         self._last_seq = 0
+        # The named oracle option: the ground station serves the global view (docs/sitl.md).
+        self._oracle = bool(getattr(self.params.mobility_params, "oracle_connectivity", False))
         self._fresh: Telemetry | None = None
         self._holdback = Holdback()
         self._dt = scenario.run.physics_dt_s
@@ -233,6 +236,8 @@ class AgentProcess:
         if fresh is not None:
             self._stalled = False
             self._fresh = fresh
+        if phase.kind is PhaseKind.STEP and self._oracle:
+            self._take_oracle(phase, sync)
         if phase.kind is PhaseKind.STEP and self._fresh is not None:
             # The core hears its autopilot in STEP phases only, as the engine's agents do.
             self.counters["telemetry"] += 1
@@ -274,7 +279,22 @@ class AgentProcess:
             self.mesh.frames_sent,
             result.control_to,
             result.control_broadcast,
+            self.agent.role,
+            self.agent.waypoint if self._oracle else None,
         )
+
+    def _take_oracle(self, phase: Phase, sync: SyncClient) -> None:
+        """The global view for this STEP phase, as the engine's agents get it (its own
+        entry included, as there). A missing view leaves the last one, counted."""
+        frame = sync.oracle
+        if frame is None or frame.seq != phase.seq:
+            self.counters["oracle_missing"] += 1
+            log.warning("node %d: no oracle view for phase %d", self.node_id, phase.seq)
+            if self.agent.oracle is None:
+                self.agent.oracle = OracleView({})
+            return
+        self.counters["oracle_views"] += 1
+        self.agent.oracle = OracleView(dict(frame.waypoints))
 
     def _hear(self, phase: Phase, position: tuple[float, float] | None) -> None:
         """Feed the core what the phases before this one sent within range."""

@@ -2,12 +2,15 @@
 
 Once a MAC frame (``radio.mac_frame_s``) every node with data work (a CBR source, or
 packets queued) generates its due packets and drops expired ones; the nodes with a backlog
-share the frame's slots by the demand-based rule of :mod:`uav_agent.radio.tdma`, contending
-with the nodes within two hops of them in the true unit-disk graph; each node sends what its
-share allows, EDF, to the next hop its routing names. A transmission is acknowledged exactly
-when the next hop is alive and within R (ground truth: this is the radio model); otherwise
-the sender's radio layer drops it after its retries and its routing hears of a link break.
-Packets received in a frame are forwarded in a later frame.
+get the frame's slots from the conflict-free, demand-weighted schedule of
+:func:`uav_agent.radio.schedule.frame_shares` (no two nodes within
+``radio.interference_hops`` hops of each other, over the nodes that send or receive data,
+in the true unit-disk graph, share a slot); each node sends what its slots allow, EDF, to
+the next hop its routing names. A transmission is acknowledged exactly when the next hop is
+alive and within R (ground truth: this is the radio model); otherwise the sender's radio
+layer drops it after its retries and its routing hears of a link break. Packets received
+in a frame are forwarded in a later frame. The SITL channel emulator
+(:mod:`gcs.sitl.run`) calls :func:`shares_by_node`, so both run the same schedule.
 
 This is one of the two places the engine uses ground truth (the other is the metrics): the
 nodes never see it, they only see acknowledgements and received bursts.
@@ -21,23 +24,33 @@ import numpy as np
 import numpy.typing as npt
 
 from uav_agent.core.mesh_node import MeshNode
+from uav_agent.radio import schedule
 from uav_agent.radio.burst import DataBurst
 from uav_agent.radio.layer import RadioParams
-from uav_agent.radio.tdma import conflict_matrix, demand_shares
+
+#: Node id of the base station: the destination of every flow, so a data listener.
+BS_NODE = 0
 
 
 def frame_shares(
     backlogged: npt.NDArray[np.float64],
-    alive: npt.NDArray[np.float64],
+    listeners: npt.NDArray[np.float64],
     backlog: Sequence[int],
     radius_m: float,
     radio: RadioParams,
 ) -> npt.NDArray[np.float64]:
     """A MAC frame's data slots for the backlogged nodes (true positions ``backlogged``),
-    contending within two hops over every live node (``alive``): the radio model's TDMA."""
-    conflict = conflict_matrix(backlogged, alive, radius_m)
-    return demand_shares(
-        np.asarray(backlog), conflict, radio.slots_per_frame, radio.min_control_slots
+    conflicting within ``radio.interference_hops`` hops over them and the ``listeners``
+    (the live BS): :func:`uav_agent.radio.schedule.frame_shares` with the radio's
+    constants."""
+    return schedule.frame_shares(
+        backlogged,
+        listeners,
+        np.asarray(backlog),
+        radius_m,
+        slots_per_frame=radio.slots_per_frame,
+        control_slots=radio.min_control_slots,
+        hops=radio.interference_hops,
     )
 
 
@@ -49,13 +62,15 @@ def shares_by_node(
     radio: RadioParams,
 ) -> dict[int, float]:
     """:func:`frame_shares` keyed by node: ``backlog`` of the nodes with traffic, ``positions``
-    indexed by node id, ``alive`` the live node ids; nodes with no slot are left out."""
+    indexed by node id, ``alive`` the live node ids (the BS among them is a listener);
+    nodes with no slot are left out."""
     if not backlog:
         return {}
     nodes = sorted(backlog)
+    sinks = [BS_NODE] if BS_NODE in alive and BS_NODE not in backlog else []
     got = frame_shares(
         positions[np.asarray(nodes)],
-        positions[np.asarray(alive)],
+        positions[np.asarray(sinks, dtype=np.int64)],
         [backlog[k] for k in nodes],
         radius_m,
         radio,
@@ -94,9 +109,10 @@ class DataChannel:
         backlogged = [k for k in active if nodes[k].radio.backlog() > 0]
         touched = set(active)
         if backlogged:
+            sinks = [BS_NODE] if alive[BS_NODE] and BS_NODE not in backlogged else []
             shares = frame_shares(
                 positions[np.asarray(backlogged)],
-                positions[alive],
+                positions[np.asarray(sinks, dtype=np.int64)],
                 [nodes[k].radio.backlog() for k in backlogged],
                 self.radius_m,
                 self.radio,

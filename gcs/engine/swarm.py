@@ -184,7 +184,9 @@ class SwarmEngine:
             if self.options.script is not None:
                 self._apply_script(0.0)
             self._sense_and_tell(0.0)
-            self.recorder.on_sample(0.0, self._uav_positions(), self.alive[1:].copy())
+            self.recorder.on_sample(
+                0.0, self._uav_positions(), self.alive[1:].copy(), self._searching()
+            )
             self._mac_done = 0
         try:
             # Resumable: run(until=a) then run(until=b) is the same as run(until=b).
@@ -210,7 +212,9 @@ class SwarmEngine:
                     self._sense_and_tell(t)
                 self._run_timers(t)
                 if k % sample_every == 0:
-                    self.recorder.on_sample(t, self._uav_positions(), self.alive[1:].copy())
+                    self.recorder.on_sample(
+                        t, self._uav_positions(), self.alive[1:].copy(), self._searching()
+                    )
                     self._maybe_snapshot(t)
                 if progress is not None and k % progress_every == 0:
                     progress(t)
@@ -250,7 +254,7 @@ class SwarmEngine:
         )
         return EngineResult(
             self.seed,
-            self.recorder.result().with_scalars(routing.scalars),
+            self._swarm_metrics().with_scalars(routing.scalars),
             self.records,
             counters,
             partial,
@@ -288,6 +292,16 @@ class SwarmEngine:
 
     def _uav_positions(self) -> npt.NDArray[np.float64]:
         return np.column_stack([self.fleet.east, self.fleet.north])
+
+    def _searching(self) -> npt.NDArray[np.bool_]:
+        """The UAVs in the search role: only they scan cells (a target UAV's or a relay's
+        laps are not coverage)."""
+        return np.fromiter((a.role is Role.SEARCH for a in self.agents), np.bool_, self.n)
+
+    def _swarm_metrics(self) -> SeedMetrics:
+        # The after-targets window starts at the last target_found record.
+        self.recorder.take_records(self.records)
+        return self.recorder.result()
 
     def _sense_and_tell(self, t: float) -> None:
         """Each live agent hears its own autopilot and looks with its own sensor."""

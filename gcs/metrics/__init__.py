@@ -1,8 +1,9 @@
 """Ground-truth swarm metrics (coverage Cv, F, Vf, node degree, BS-connectivity, components)
 and the routing metrics (PDR, Rb, Ru, route length, control overhead, delay).
 
-    recorder = SwarmMetricsRecorder(grid, bs_position, radio_range, (1000.0, 3000.0), n_uavs=30)
-    recorder.on_sample(t, positions, alive)      # every sample period, from t = 0
+    recorder = SwarmMetricsRecorder.from_scenario(scenario, seed)
+    recorder.on_sample(t, positions, alive, searching)  # every sample period, from t = 0
+    recorder.take_records(records)               # the target_found records: after-targets
     metrics = recorder.result()                  # SeedMetrics
     routing = routing_metrics(records, ledger, control_bytes, window, n_nodes, end_time_s)
     metrics = metrics.with_scalars(routing.scalars)  # routing.flows -> flows.csv
@@ -14,7 +15,7 @@ from gcs.metrics.connectivity import ConnectivitySnapshot, connectivity_snapshot
 from gcs.metrics.coverage import jain_index
 from gcs.metrics.names import CONTROL_PACKET_TYPES, ROUTING_METRICS, SWARM_METRICS, MetricInfo
 from gcs.metrics.recorder import SwarmMetricsRecorder
-from gcs.metrics.result import SeedMetrics
+from gcs.metrics.result import SeedMetrics, TargetFinding
 from gcs.metrics.routing import (
     FLOW_ROW_FIELDS,
     FlowRow,
@@ -37,6 +38,7 @@ __all__ = [
     "RoutingSeedResult",
     "SeedMetrics",
     "SwarmMetricsRecorder",
+    "TargetFinding",
     "connectivity_snapshot",
     "jain_index",
     "routing_metrics",

@@ -1,7 +1,14 @@
 """Ground-truth connectivity of one sample, and its time-weighted accumulation.
 
-The graph of a sample is the unit-disk graph (an edge when distance <= R) over the alive
-UAVs plus the BS, a static node at the BS position. Dead UAVs are not nodes.
+The definitions of the BS-CAP authors' simulator (checked against its code): every second,
+the unit-disk graph (an edge when distance <= R) over the alive UAVs' current positions.
+
+- connected to the BS: the UAV lies in the BS's component of that graph with the BS added
+  (a static node at the BS position);
+- components: connected components of the UAV-only graph (the BS is not a node);
+- degree: a UAV's neighbours in the UAV-only graph (the BS is not counted).
+
+Dead UAVs are not nodes.
 """
 
 from __future__ import annotations
@@ -22,10 +29,10 @@ class ConnectivitySnapshot:
     """Connectivity of one sample.
 
     Attributes:
-        degree: per UAV, alive nodes (UAVs and BS) within R; 0 for a dead UAV.
+        degree: per UAV, alive UAVs within R (the BS not counted); 0 for a dead UAV.
         connected: per UAV, alive and with a multi-hop path to the BS.
         alive: per UAV, the alive mask of the sample.
-        n_components: connected components of the graph (the BS alone counts as one).
+        n_components: connected components of the UAV-only graph (0 with no UAV alive).
     """
 
     degree: NDArray[np.int64]
@@ -49,17 +56,23 @@ def connectivity_snapshot(
     nodes[:m] = positions[uav_idx]
     nodes[m] = bs_position
     i, j = pairs_within(nodes, radio_range)
-    node_degree = np.bincount(i, minlength=m + 1) + np.bincount(j, minlength=m + 1)
-    labels = components(m + 1, i, j)
+    # Pairs are i < j, so the BS (node m) is only ever j: the UAV-only graph drops those.
+    to_bs = j == m
+    ui, uj = i[~to_bs], j[~to_bs]
+    node_degree = np.bincount(ui, minlength=m) + np.bincount(uj, minlength=m)
+    labels = components(m, ui, uj)
     degree = np.zeros(n, dtype=np.int64)
-    degree[uav_idx] = node_degree[:m]
+    degree[uav_idx] = node_degree
+    # The BS joins every UAV component it touches: those are the BS-connected UAVs.
+    bs_component = np.zeros(max(m, 1), dtype=np.bool_)
+    bs_component[labels[i[to_bs]]] = True
     connected = np.zeros(n, dtype=np.bool_)
-    connected[uav_idx] = labels[:m] == labels[m]
+    connected[uav_idx] = bs_component[labels]
     return ConnectivitySnapshot(
         degree=degree,
         connected=connected,
         alive=alive.copy(),
-        n_components=int(labels.max()) + 1,
+        n_components=int(labels.max()) + 1 if m else 0,
     )
 
 
@@ -118,7 +131,8 @@ class ConnectivityAccumulator:
 
     @property
     def components(self) -> float:
-        """Time-mean number of connected components; NaN with no time in the window."""
+        """Time-mean number of components of the UAV-only graph; NaN with no time in the
+        window."""
         return _ratio(self._components_s, self.total_s)
 
 

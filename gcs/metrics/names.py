@@ -15,6 +15,7 @@ __all__ = [
     "CONTROL_OVERHEAD",
     "CONTROL_PACKET_TYPES",
     "COVERAGE",
+    "COVERAGE_TIME_90",
     "DELAY_MEAN",
     "DELAY_P95",
     "DISCOVERIES",
@@ -29,9 +30,13 @@ __all__ = [
     "ROUTE_UP_TIME",
     "ROUTING_METRICS",
     "SWARM_METRICS",
+    "TARGETS_FOUND",
+    "TARGET_FOUND_LAST",
+    "TARGET_FOUND_MEAN",
     "VISIT_FREQUENCY",
     "MetricInfo",
     "control_overhead_name",
+    "target_found_name",
 ]
 
 COVERAGE = "coverage"
@@ -40,6 +45,11 @@ VISIT_FREQUENCY = "visit_frequency"
 NODE_DEGREE = "node_degree"
 BS_CONNECTED = "bs_connected"
 COMPONENTS = "components"
+COVERAGE_TIME_90 = "coverage_time_90"
+TARGETS_FOUND = "targets_found"
+TARGET_FOUND_LAST = "target_found_last"
+TARGET_FOUND_MEAN = "target_found_mean"
+TARGET_FOUND = "target_found"
 
 PDR = "pdr"
 ROUTE_BREAKS = "route_breaks"
@@ -75,6 +85,12 @@ def control_overhead_name(packet_type: str) -> str:
     return f"{CONTROL_OVERHEAD}_{packet_type}"
 
 
+def target_found_name(target: int) -> str:
+    """The metric name of the time target ``target`` (its index in the scenario's target
+    list, from 0) was first found: ``target_found_<k>``."""
+    return f"{TARGET_FOUND}_{target}"
+
+
 @dataclass(frozen=True, slots=True)
 class MetricInfo:
     """A scalar metric: its key, unit and meaning (full definitions: docs/results.md)."""
@@ -85,13 +101,19 @@ class MetricInfo:
 
 
 SWARM_METRICS: tuple[MetricInfo, ...] = (
-    MetricInfo(COVERAGE, "%", "Cv: cells scanned at least once in the window"),
+    MetricInfo(COVERAGE, "%", "Cv: cells scanned at least once in the window (searchers)"),
     MetricInfo(FAIRNESS, "1", "F: Jain's index over per-cell scan counts in the window"),
     MetricInfo(VISIT_FREQUENCY, "scans/cell", "Vf: mean scans per cell in the window"),
-    MetricInfo(NODE_DEGREE, "nodes", "mean number of alive nodes (UAVs, BS) within R of a UAV"),
-    MetricInfo(BS_CONNECTED, "%", "alive UAV-time with a multi-hop path to the BS"),
-    MetricInfo(COMPONENTS, "components", "mean number of connected components (UAVs + BS)"),
+    MetricInfo(NODE_DEGREE, "UAVs", "mean number of alive UAVs within R of a UAV (no BS)"),
+    MetricInfo(BS_CONNECTED, "%", "alive UAV-time in the BS's component of the unit-disk graph"),
+    MetricInfo(COMPONENTS, "components", "mean number of components of the UAV-only graph"),
+    MetricInfo(COVERAGE_TIME_90, "s", "first time the cells scanned since t = 0 reach 90 %"),
+    MetricInfo(TARGETS_FOUND, "targets", "targets found by the end of the run"),
+    MetricInfo(TARGET_FOUND_LAST, "s", "when the last target was found (null unless all were)"),
+    MetricInfo(TARGET_FOUND_MEAN, "s", "mean time a target was found (null unless all were)"),
 )
+"""The swarm metrics every seed has; a scenario with targets adds ``target_found_<k>`` (s)
+for each (:func:`target_found_name`)."""
 
 ROUTING_METRICS: tuple[MetricInfo, ...] = (
     MetricInfo(PDR, "%", "PDR: packets delivered to the BS / generated, in-window, all flows"),

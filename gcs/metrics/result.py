@@ -9,7 +9,24 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SeedMetrics"]
+__all__ = ["SeedMetrics", "TargetFinding"]
+
+
+@dataclass(frozen=True, slots=True)
+class TargetFinding:
+    """When one target was first found, and by whom.
+
+    Attributes:
+        target: the target's index in the scenario's target list (from 0).
+        position_m: the target (east, north), metres.
+        found_s: the time of the first ``target_found`` record for it; NaN if never found.
+        node: the UAV that found it first; None if never found.
+    """
+
+    target: int
+    position_m: tuple[float, float]
+    found_s: float
+    node: int | None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -27,10 +44,13 @@ class SeedMetrics:
         visits_window: scans per cell at sample times in the window, ``(ny, nx)`` int.
         per_uav: metric name -> ``(n_uavs,)`` float array, e.g. ``"bs_connected"`` percent
             per UAV (NaN for a UAV never alive in the window).
-        window: the metric window ``(start_s, end_s)``, half-open.
+        window: the swarm metrics' window ``(start_s, end_s)``, half-open; None when the
+            window never opened (``after-targets`` with a target never found).
         window_observed_s: seconds of the window the samples covered (the full window length
-            for a complete run, less for a run stopped early).
+            for a complete run, less for a run stopped early; 0 with no window).
         samples: number of samples recorded.
+        window_mode: ``"fixed"`` or ``"after-targets"`` (``run.metrics_window``).
+        targets: when each of the scenario's targets was found (empty without targets).
     """
 
     seed: int
@@ -39,9 +59,11 @@ class SeedMetrics:
     visits_run: NDArray[np.int64]
     visits_window: NDArray[np.int64]
     per_uav: dict[str, NDArray[np.float64]]
-    window: tuple[float, float]
+    window: tuple[float, float] | None
     window_observed_s: float
     samples: int
+    window_mode: str = "fixed"
+    targets: tuple[TargetFinding, ...] = ()
 
     def with_scalars(
         self,

@@ -12,6 +12,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
+
 __all__ = ["MetricWindow"]
 
 
@@ -40,3 +43,14 @@ class MetricWindow:
     def overlap(self, t0: float, t1: float) -> float:
         """Seconds of ``[t0, t1)`` inside the window (0 if they do not meet)."""
         return max(0.0, min(t1, self.end_s) - max(t0, self.start_s))
+
+    def contains_each(self, t: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """:meth:`contains` of every time in ``t``."""
+        inside: NDArray[np.bool_] = (t >= self.start_s) & (t < self.end_s)
+        return inside
+
+    def overlaps(self, t0: NDArray[np.float64], t1: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`overlap` of every interval ``[t0[k], t1[k])``."""
+        seconds = np.minimum(t1, self.end_s) - np.maximum(t0, self.start_s)
+        held: NDArray[np.float64] = np.maximum(seconds, 0.0)
+        return held

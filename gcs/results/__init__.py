@@ -16,12 +16,14 @@ from gcs.results.routing_plots import (
 )
 from gcs.results.stats import Summary, summarise, t_quantile_975
 from gcs.results.table import CoverageTable, coverage_table
+from gcs.results.targets import TARGETS_CSV_COLUMNS, targets_csv
 from gcs.results.writer import (
     COVERAGE_CSV,
     COVERAGE_PNG,
     FLOWS_CSV,
     METRICS_JSON,
     ROUTE_MAP_PNG,
+    TARGETS_CSV,
     VISITS_HEATMAP_PNG,
     VISITS_NPZ,
     write_results,
@@ -35,6 +37,8 @@ __all__ = [
     "FORMAT_VERSION",
     "METRICS_JSON",
     "ROUTE_MAP_PNG",
+    "TARGETS_CSV",
+    "TARGETS_CSV_COLUMNS",
     "VISITS_HEATMAP_PNG",
     "VISITS_NPZ",
     "CoverageTable",
@@ -47,6 +51,7 @@ __all__ = [
     "route_map_png",
     "summarise",
     "t_quantile_975",
+    "targets_csv",
     "validate_snapshot",
     "write_results",
 ]

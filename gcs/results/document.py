@@ -4,7 +4,9 @@ Layout (``FORMAT_VERSION`` 1; users' scripts depend on it, so keys are only ever
 
     {"format_version": 1, "partial": false, "scenario": {...},
      "seeds": [{"seed": 1, "scalars": {...}, "per_uav": {...}, "window_s": [1000.0, 3000.0],
-                "window_observed_s": 2000.0, "samples": 3001}, ...],
+                "window_mode": "fixed", "window_observed_s": 2000.0, "samples": 3001,
+                "targets": [{"target": 0, "position_m": [e, n], "found_s": 812.25,
+                             "node": 17}]}, ...],
      "summary": {"coverage": {"mean": ..., "ci95": ..., "per_seed": [...]}, ...},
      "extra": {...}}
 
@@ -46,9 +48,19 @@ def _seed_entry(m: SeedMetrics) -> dict[str, Any]:
         "seed": m.seed,
         "scalars": dict(m.scalars),
         "per_uav": {name: values.tolist() for name, values in m.per_uav.items()},
-        "window_s": list(m.window),
+        "window_s": None if m.window is None else list(m.window),
+        "window_mode": m.window_mode,
         "window_observed_s": m.window_observed_s,
         "samples": m.samples,
+        "targets": [
+            {
+                "target": f.target,
+                "position_m": list(f.position_m),
+                "found_s": f.found_s,
+                "node": f.node,
+            }
+            for f in m.targets
+        ],
     }
 
 

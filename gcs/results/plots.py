@@ -7,6 +7,7 @@ figure state and no GUI backend, whatever the user's matplotlib configuration.
 from __future__ import annotations
 
 import io
+from collections.abc import Sequence
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -44,23 +45,40 @@ def _title(text: str, partial: bool) -> str:
 
 
 def coverage_png(
-    table: CoverageTable, window: tuple[float, float] | None, title: str, partial: bool
+    table: CoverageTable,
+    windows: Sequence[tuple[float, float]],
+    title: str,
+    partial: bool,
 ) -> bytes:
     """:func:`coverage_figure` as PNG bytes."""
-    return png_bytes(coverage_figure(table, window, title, partial))
+    return png_bytes(coverage_figure(table, windows, title, partial))
 
 
 def coverage_figure(
-    table: CoverageTable, window: tuple[float, float] | None, title: str, partial: bool
+    table: CoverageTable,
+    windows: Sequence[tuple[float, float]],
+    title: str,
+    partial: bool,
 ) -> Figure:
     """Coverage (% of cells scanned since t = 0) against time: seeds thin, mean bold.
 
-    The metric window is shaded; a partial run gets :data:`PARTIAL_NOTE` in its title.
+    The metric windows are shaded (one per seed with after-targets windows; where they
+    overlap the shade is darker); a partial run gets :data:`PARTIAL_NOTE` in its title.
     """
     fig = Figure(figsize=(8.0, 4.5))
     ax = fig.add_subplot()
-    if window is not None:
-        ax.axvspan(window[0], window[1], color="0.85", zorder=0, label="metric window")
+    alpha = 1.0 if len(windows) <= 1 else max(0.15, 1.0 / len(windows))
+    for k, (start, end) in enumerate(windows):
+        label = "metric window" if len(windows) == 1 else f"metric windows ({len(windows)})"
+        ax.axvspan(
+            start,
+            end,
+            color="0.85" if len(windows) == 1 else "0.6",
+            alpha=alpha,
+            lw=0,
+            zorder=0,
+            label=label if k == 0 else "_nolegend_",
+        )
     for col in range(len(table.seeds)):
         label = f"seeds ({len(table.seeds)})" if col == 0 else "_nolegend_"  # one entry for all
         ax.plot(

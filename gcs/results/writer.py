@@ -1,4 +1,4 @@
-"""Write a results folder: metrics.json, coverage.csv, visits.npz and two PNG plots.
+"""Write a results folder: metrics.json, coverage.csv, targets.csv, visits.npz, two PNGs.
 
 With routing results also flows.csv (per seed and flow) and route_map.png (a snapshot).
 
@@ -27,6 +27,7 @@ from gcs.results.geometry import MapGeometry, map_geometry
 from gcs.results.plots import coverage_png, visits_heatmap_png
 from gcs.results.routing_plots import route_map_png, validate_snapshot
 from gcs.results.table import coverage_table
+from gcs.results.targets import targets_csv
 
 __all__ = [
     "COVERAGE_CSV",
@@ -34,6 +35,7 @@ __all__ = [
     "FLOWS_CSV",
     "METRICS_JSON",
     "ROUTE_MAP_PNG",
+    "TARGETS_CSV",
     "VISITS_HEATMAP_PNG",
     "VISITS_NPZ",
     "write_results",
@@ -48,6 +50,7 @@ COVERAGE_PNG = "coverage.png"
 VISITS_HEATMAP_PNG = "visits_heatmap.png"
 FLOWS_CSV = "flows.csv"
 ROUTE_MAP_PNG = "route_map.png"
+TARGETS_CSV = "targets.csv"
 
 
 def write_results(
@@ -89,14 +92,16 @@ def write_results(
 
     table = coverage_table(seeds)
     atomic_write_text(out / COVERAGE_CSV, table.to_csv())
+    atomic_write_text(out / TARGETS_CSV, targets_csv(seeds))
     atomic_write_bytes(out / VISITS_NPZ, _visits_npz(seeds))
 
     geometry = map_geometry(scenario)
     name = geometry.name or "run"
-    window = seeds[0].window if seeds else None
+    # One shaded span per distinct window (after-targets windows differ between seeds).
+    windows = sorted({m.window for m in seeds if m.window is not None})
     plural = "s" if len(seeds) != 1 else ""
     title = f"{name}: coverage against time ({len(seeds)} seed{plural})"
-    atomic_write_bytes(out / COVERAGE_PNG, coverage_png(table, window, title, partial))
+    atomic_write_bytes(out / COVERAGE_PNG, coverage_png(table, windows, title, partial))
     atomic_write_bytes(
         out / VISITS_HEATMAP_PNG,
         visits_heatmap_png(

@@ -55,6 +55,7 @@ from gcs.sitl.telemetry import TelemetryMonitor
 from uav_agent.adapters.zenoh_mesh import ZenohMesh, close_session, open_router
 from uav_agent.adapters.zenoh_sync import SyncServer
 from uav_agent.config import Scenario, dump_scenario_yaml
+from uav_agent.core.agent import Role
 from uav_agent.core.base_station import BaseStation
 from uav_agent.core.io import Record
 from uav_agent.core.params import agent_params_from_scenario
@@ -62,7 +63,7 @@ from uav_agent.core.seeds import node_seeds
 from uav_agent.radio.ledger import PacketLedger
 from uav_agent.sitl.holdback import Holdback
 from uav_agent.sitl.node_driver import NodeDriver
-from uav_agent.sitl.protocol import Ack, Phase, PhaseKind, Report
+from uav_agent.sitl.protocol import Ack, OracleFrame, Phase, PhaseKind, Report
 
 log = logging.getLogger(__name__)
 
@@ -215,7 +216,13 @@ class _Runner:
         self.seq = 0
         self.records: list[Record] = []
         self.recorder = SwarmMetricsRecorder.from_scenario(s, options.seed)
+        self.searching = np.ones(self.n, dtype=np.bool_)
+        """Per UAV, in the search role as its latest Ack says (only searchers scan)."""
         self.busy: set[int] = set()
+        self.oracle_mode = bool(getattr(self.params.mobility_params, "oracle_connectivity", False))
+        """The named oracle option: serve the global view before each STEP phase."""
+        self.waypoints: dict[int, tuple[float, float]] = {}
+        """Each UAV's next waypoint from its latest Ack (oracle mode only)."""
         self.sent: dict[int, int] = dict.fromkeys(range(self.n + 1), 0)
         """Each node's frames sent so far, from its latest acknowledgement."""
         self.bs_holdback = Holdback()
@@ -557,6 +564,8 @@ class _Runner:
         elif kind is PhaseKind.SERVE:
             nodes = tuple(sorted(k for k, v in (shares or {}).items() if v > 0))
         phase = Phase(self.seq, t, kind, dict(shares or {}), self._marks(), nodes)
+        if kind is PhaseKind.STEP and self.oracle_mode:
+            self.sync.publish_oracle(self._oracle_frame())
         self.sync.publish(phase)
         acks: dict[int, Ack] = {}
         if phase.takes_part(BS_ID):
@@ -617,6 +626,10 @@ class _Runner:
         # the next phase's participants never depend on the order the answers came in.
         for k, a in sorted(acks.items()):
             self.sent[k] = a.sent
+            if k != BS_ID:
+                self.searching[k - 1] = a.role is Role.SEARCH
+                if a.waypoint is not None:
+                    self.waypoints[k] = a.waypoint
             if a.busy or a.backlog:
                 self.busy.add(k)
             else:
@@ -642,6 +655,15 @@ class _Runner:
             self.uavs[report.node_id].report = report.final
 
     # --- truth, failures --------------------------------------------------------------------
+
+    def _oracle_frame(self) -> OracleFrame:
+        """The named oracle option's global view for the STEP phase ``self.seq``: the live
+        UAVs' next waypoints as their latest Acks said (the engine builds the same from its
+        agents before their timers run)."""
+        return OracleFrame(
+            self.seq,
+            {k: wp for k, wp in sorted(self.waypoints.items()) if self.uavs[k].live},
+        )
 
     def _positions(self) -> np.ndarray[Any, np.dtype[np.float64]]:
         """Every node's true position at the current tick (row 0 the BS), read from the
@@ -669,7 +691,7 @@ class _Runner:
         return np.asarray([self.uavs[k].live for k in range(1, self.n + 1)], dtype=np.bool_)
 
     def _sample(self, t: float) -> None:
-        self.recorder.on_sample(t, self._positions()[1:], self._alive())
+        self.recorder.on_sample(t, self._positions()[1:], self._alive(), self.searching)
 
     def _failures_due(self, t: float, *, check_children: bool) -> None:
         for node, when in self.world.failures.items():
@@ -758,6 +780,8 @@ class _Runner:
             self.t,
             failures=failures,
         )
+        # The after-targets window starts at the last target_found record.
+        self.recorder.take_records(self.records)
         result = EngineResult(
             self.o.seed,
             self.recorder.result().with_scalars(routing.scalars),

@@ -44,7 +44,8 @@ def coverage_at(m: SeedMetrics, t: float) -> float:
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_bscap_covers_more_than_random_waypoint_by_2000_s(seed: int) -> None:
-    bscap = coverage_at(run(seed), 2000.0)
+    # BS-CAP as the paper ran it: the published (oracle) connectivity rule.
+    bscap = coverage_at(run(seed, "mobility.connectivity=oracle"), 2000.0)
     rwp = coverage_at(run(seed, "mobility.model=random-waypoint"), 2000.0)
     assert bscap > rwp + 5.0, (bscap, rwp)
 
@@ -58,9 +59,19 @@ def test_beta_1_5_keeps_uavs_connected_to_the_bs_longer_than_beta_0_5(seed: int)
     assert run(seed).scalars["node_degree"] > run(seed, "mobility.beta=0.5").scalars["node_degree"]
 
 
-def test_the_oracle_connectivity_rule_keeps_more_uavs_connected_than_the_local_rule() -> None:
-    # The published BS-CAP code checks a global graph of everyone's next waypoints; the
-    # local rule (the default) knows only Hellos. The oracle is the upper reference.
-    local = run(1).scalars["bs_connected"]
-    oracle = run(1, "mobility.oracle_connectivity=true").scalars["bs_connected"]
-    assert oracle > local + 10.0, (oracle, local)
+@pytest.mark.parametrize("seed", SEEDS)
+def test_the_distributed_rule_keeps_more_uavs_connected_than_the_one_hop_rule(seed: int) -> None:
+    # The distributed rule (the default) rebuilds the published rule's graph of next
+    # waypoints from the Hellos' planned routes; the one-hop rule of the earlier spec counts a
+    # candidate only next to a neighbour's plan that has a route now.
+    distributed = run(seed).scalars["bs_connected"]
+    one_hop = run(seed, "mobility.connectivity=one-hop").scalars["bs_connected"]
+    assert distributed > one_hop, (distributed, one_hop)
+
+
+def test_the_oracle_connectivity_rule_keeps_more_uavs_connected_than_the_one_hop_rule() -> None:
+    # The published BS-CAP code checks a global graph of everyone's next waypoints: the
+    # upper reference of the rules.
+    one_hop = run(1, "mobility.connectivity=one-hop").scalars["bs_connected"]
+    oracle = run(1, "mobility.connectivity=oracle").scalars["bs_connected"]
+    assert oracle > one_hop + 10.0, (oracle, one_hop)

@@ -1,4 +1,5 @@
-"""The results folder: files, metrics.json shape and round trip, coverage.csv, PNG plots."""
+"""The results folder: files, metrics.json shape and round trip, coverage.csv, targets.csv,
+PNG plots."""
 
 from __future__ import annotations
 
@@ -20,9 +21,11 @@ from gcs.results import (
     COVERAGE_PNG,
     FORMAT_VERSION,
     METRICS_JSON,
+    TARGETS_CSV,
     VISITS_HEATMAP_PNG,
     VISITS_NPZ,
     coverage_table,
+    targets_csv,
     write_results,
 )
 from gcs.results.geometry import map_geometry
@@ -45,6 +48,10 @@ SWARM_NAMES = {
     "node_degree",
     "bs_connected",
     "components",
+    "coverage_time_90",
+    "targets_found",
+    "target_found_last",
+    "target_found_mean",
 }
 
 
@@ -77,7 +84,15 @@ def test_writes_every_file_and_nothing_else(tmp_path: Path, seeds: list[SeedMetr
     out = write_results(tmp_path / "r", scenario=TINY_SCENARIO, seeds=seeds, partial=False)
     assert out == tmp_path / "r"
     names = {p.name for p in out.iterdir()}
-    assert names == {METRICS_JSON, COVERAGE_CSV, VISITS_NPZ, COVERAGE_PNG, VISITS_HEATMAP_PNG}
+    assert names == {
+        METRICS_JSON,
+        COVERAGE_CSV,
+        TARGETS_CSV,
+        VISITS_NPZ,
+        COVERAGE_PNG,
+        VISITS_HEATMAP_PNG,
+    }
+    assert (out / TARGETS_CSV).read_text() == "seed,target,east_m,north_m,found_s,node\n"
 
 
 def test_metrics_json_has_the_documented_shape(tmp_path: Path, seeds: list[SeedMetrics]) -> None:
@@ -90,15 +105,29 @@ def test_metrics_json_has_the_documented_shape(tmp_path: Path, seeds: list[SeedM
     assert doc["extra"] == {"cmd": "x"}
     assert [s["seed"] for s in doc["seeds"]] == [1, 2, 3]
     first = doc["seeds"][0]
-    assert set(first) == {"seed", "scalars", "per_uav", "window_s", "window_observed_s", "samples"}
+    assert set(first) == {
+        "seed",
+        "scalars",
+        "per_uav",
+        "window_s",
+        "window_mode",
+        "window_observed_s",
+        "samples",
+        "targets",
+    }
     assert first["window_s"] == [1.0, 4.0]
+    assert first["window_mode"] == "fixed" and first["targets"] == []
     assert first["samples"] == 5
     assert len(first["per_uav"]["bs_connected"]) == 2
     assert set(doc["summary"]) == SWARM_NAMES
     for name, entry in doc["summary"].items():
         assert set(entry) == {"mean", "ci95", "per_seed"}, name
-        assert entry["per_seed"] == [s.scalars[name] for s in seeds]
-        assert entry["mean"] == pytest.approx(np.mean([s.scalars[name] for s in seeds]))
+        values = [s.scalars[name] for s in seeds]
+        if all(math.isnan(v) for v in values):  # e.g. no target, 90 % never reached: null
+            assert entry == {"mean": None, "ci95": None, "per_seed": [None] * 3}, name
+            continue
+        assert entry["per_seed"] == values
+        assert entry["mean"] == pytest.approx(np.mean(values))
 
 
 def test_summary_values_round_trip(tmp_path: Path) -> None:
@@ -214,7 +243,7 @@ def test_plots_are_png_files(tmp_path: Path, seeds: list[SeedMetrics]) -> None:
 
 def test_coverage_figure_lines_window_and_partial_title(seeds: list[SeedMetrics]) -> None:
     table = coverage_table(seeds)
-    fig = coverage_figure(table, (1.0, 4.0), "tiny", partial=True)
+    fig = coverage_figure(table, [(1.0, 4.0)], "tiny", partial=True)
     ax = fig.axes[0]
     assert PARTIAL_NOTE in ax.get_title()
     assert len(ax.lines) == len(seeds) + 1  # one per seed, then the mean
@@ -222,8 +251,12 @@ def test_coverage_figure_lines_window_and_partial_title(seeds: list[SeedMetrics]
     assert widths[-1] > max(widths[:-1])  # the mean is bold
     shade = ax.patches[0].get_extents()
     assert shade.width > 0
-    full = coverage_figure(table, (1.0, 4.0), "tiny", partial=False)
+    full = coverage_figure(table, [(1.0, 4.0)], "tiny", partial=False)
     assert PARTIAL_NOTE not in full.axes[0].get_title()
+    several = coverage_figure(table, [(1.0, 4.0), (2.5, 4.0)], "tiny", partial=False)
+    spans = [patch.get_extents() for patch in several.axes[0].patches]
+    assert len(spans) == 2 and spans[1].x0 > spans[0].x0  # one shade per seed's window
+    assert len(coverage_figure(table, [], "tiny", partial=False).axes[0].patches) == 0
 
 
 def test_heatmap_orientation_and_markers(seeds: list[SeedMetrics]) -> None:
@@ -244,3 +277,59 @@ def test_named_target_set_is_resolved() -> None:
     g = map_geometry({"targets": {"set": "C4", "positions_m": []}})
     assert g.targets == ((1000.0, 4500.0), (3000.0, 5000.0), (5000.0, 4500.0))
     assert g.bs == (3000.0, 200.0) and g.shape == (60, 60)
+
+
+# --- targets ----------------------------------------------------------------------------
+
+
+def target_seed(seed: int, found: dict[int, tuple[float, int]]) -> SeedMetrics:
+    """Two targets, after-targets window of 3 s; ``found``: target -> (time, node)."""
+    rec = SwarmMetricsRecorder(
+        TINY,
+        (150.0, 50.0),
+        120.0,
+        (1.0, 4.0),
+        n_uavs=1,
+        seed=seed,
+        window_mode="after-targets",
+        target_positions=((250.0, 150.0), (50.0, 150.0)),
+        run_end_s=10.0,
+    )
+    for t in range(10):
+        rec.on_sample(float(t), np.array([[50.0 + 100.0 * (t % 3), 50.0]]), np.ones(1, dtype=bool))
+    for target, (when, node) in found.items():
+        rec.on_target_found(when, target, node)
+    return rec.result()
+
+
+def test_targets_csv_and_the_found_times_in_metrics_json(tmp_path: Path) -> None:
+    both = target_seed(1, {0: (2.0, 4), 1: (3.5, 2)})
+    one = target_seed(2, {1: (6.0, 5)})
+    write_results(tmp_path, scenario=TINY_SCENARIO, seeds=[one, both], partial=False)
+    rows = list(csv.DictReader((tmp_path / TARGETS_CSV).open()))
+    assert [(r["seed"], r["target"], r["found_s"], r["node"]) for r in rows] == [
+        ("1", "0", "2.0", "4"),
+        ("1", "1", "3.5", "2"),
+        ("2", "0", "", ""),  # never found: empty fields
+        ("2", "1", "6.0", "5"),
+    ]
+    assert (rows[0]["east_m"], rows[0]["north_m"]) == ("250.0", "150.0")
+    doc = read_json(tmp_path / METRICS_JSON)
+    never, found = doc["seeds"]
+    assert found["window_s"] == [3.5, 6.5] and found["window_mode"] == "after-targets"
+    assert never["window_s"] is None and never["window_observed_s"] == 0.0
+    assert never["targets"][0] == {
+        "target": 0,
+        "position_m": [250.0, 150.0],
+        "found_s": None,
+        "node": None,
+    }
+    summary = doc["summary"]
+    assert summary["target_found_1"]["per_seed"] == [6.0, 3.5]
+    assert summary["target_found_1"]["mean"] == pytest.approx(4.75)
+    assert summary["target_found_1"]["ci95"] == pytest.approx(12.706 * 1.25)
+    # The last target's time and the window's metrics only for the seed that found both.
+    assert summary["target_found_last"] == {"mean": 3.5, "ci95": 0.0, "per_seed": [None, 3.5]}
+    assert summary["coverage"]["per_seed"][0] is None
+    assert summary["targets_found"]["per_seed"] == [1.0, 2.0]
+    assert targets_csv([]) == "seed,target,east_m,north_m,found_s,node\n"

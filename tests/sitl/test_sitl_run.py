@@ -138,7 +138,7 @@ def test_malformed_and_out_of_range_mesh_frames_are_counted_and_dropped(tmp_path
             s = zenoh.open(zenoh_config("client", listen=[], connect=[endpoint]))
             session.append(s)
             s.put("swarm/mesh/node/3", b"\x00garbage")
-            far = Envelope.make(9, 3, (90000.0, 90000.0), st.t, 0, b"\x50\x01\x01\x00\x00")
+            far = Envelope.make(9, 3, (90000.0, 90000.0), st.t, 0, b"\x50\x02\x01\x00\x00")
             s.put("swarm/mesh/node/3", far.encode())
             s.put("swarm/sync/ack/3", b"{not json")
             sent.append(True)
@@ -191,6 +191,22 @@ def test_lockstep_runs_are_repeatable(tmp_path: Path) -> None:
     assert summaries[0]["flows"]["mean"] >= 1  # data flowed: the data plane is covered too
     assert summaries[0] == summaries[1]
     assert events[0] == events[1]
+
+
+def test_the_oracle_rule_gets_the_ground_station_s_global_view_every_step(tmp_path: Path) -> None:
+    # mobility.connectivity=oracle: the ground station serves every UAV's true position and
+    # next waypoint (from the Acks) before each STEP phase, outside the range gate.
+    out = tmp_path / "oracle"
+    SitlRun(_scenario(40.0, "mobility.connectivity=oracle"), SitlOptions(out_dir=out, seed=1)).run()
+    data = _metrics(out)
+    assert data["partial"] is False
+    counters = data["extra"]["counters"]["1"]  # seed 1, summed over the agents
+    assert counters["process_oracle_views"] > 0
+    assert "process_oracle_missing" not in counters  # every STEP phase had its view
+    # Each agent takes one view per STEP phase, as it takes its telemetry.
+    assert counters["process_oracle_views"] >= counters["process_telemetry"]
+    decisions = [e for e in _events(out) if e["kind"] == "waypoint"]
+    assert any(e["reason"] == "best-connected" for e in decisions)
 
 
 def test_scenario_failures_stop_the_drawn_agent_and_vehicle_at_their_time(tmp_path: Path) -> None:

@@ -39,7 +39,7 @@ from uav_agent.mesh.neighbours import NeighbourTable
 from uav_agent.mesh.packet_types import PacketType
 from uav_agent.mesh.routing_packets import CONTROL_DECODERS, ControlPacket
 from uav_agent.mobility.grid import Vec2
-from uav_agent.routing.base import FlowState, OwnState, RoutingParams, RoutingScheme
+from uav_agent.routing.base import ROUTED_STATES, OwnState, RoutingParams, RoutingScheme
 from uav_agent.routing.reactive import ReactiveRouting
 from uav_agent.routing.registry import create_routing
 
@@ -337,7 +337,7 @@ class RoutingNet:
         for src in sorted(self.routing):
             if src == BS_ID or not self.nodes[src].alive:
                 continue
-            if self.routing[src].flow_state(src) == FlowState.ACTIVE:
+            if self.routing[src].flow_state(src) in ROUTED_STATES:
                 self._send_data(src)
         self.at(self.now + self.data_period_s, self._data_round)
 

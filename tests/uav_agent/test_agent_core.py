@@ -7,9 +7,10 @@ import pytest
 
 from uav_agent.core.agent import Role, UavAgent
 from uav_agent.core.base_station import BaseStation
-from uav_agent.core.io import GoTo, Loiter, Telemetry
+from uav_agent.core.io import Frame, GoTo, Loiter, Telemetry
 from uav_agent.core.params import AgentParams
 from uav_agent.mesh.hello import Hello, MaskAnnouncement
+from uav_agent.mesh.packet_types import PacketType, peek_type
 from uav_agent.mobility.mask import MaskOrientation
 from uav_agent.routing.base import RoutingParams
 
@@ -80,7 +81,7 @@ def test_hop_count_comes_from_the_bs_hellos() -> None:
 
 def test_malformed_frames_are_counted_and_dropped() -> None:
     a = agent(1)
-    for blob in (b"", b"\x50", b"garbage" * 10, bytes.fromhex("5001010005") + b"\x00" * 5):
+    for blob in (b"", b"\x50", b"garbage" * 10, bytes.fromhex("5002010005") + b"\x00" * 5):
         a.on_frame(1.0, blob)
     assert a.counters["frames_malformed"] == 4
     assert len(a.neighbours) == 0
@@ -117,11 +118,16 @@ def test_whole_map_merge_shares_the_whole_map() -> None:
     fly(a, 0.0, (150.0, 150.0))  # far corner: outside b's 5 x 5 patch reach
     fly(b, 0.0, (5850.0, 5850.0))
     t = 0.0
-    while not a._frames:
+    frames: list[Frame] = []
+    # The first Hello may be a triggered one (the plan changed); the map rides only with
+    # the periodic Hello.
+    while not any(peek_type(f.data) is PacketType.PHEROMONE_MAP for f in frames):
         t = a.get_timer()
         a.handle_timer(t)
-    frames = a.frames_to_send()
-    assert len(frames) == 2  # the Hello and the map
+        frames += a.frames_to_send()
+    kinds = [peek_type(f.data) for f in frames]
+    assert kinds.count(PacketType.PHEROMONE_MAP) == 1
+    assert kinds[-2:] == [PacketType.HELLO, PacketType.PHEROMONE_MAP]
     for f in frames:
         b.on_frame(t, f.data)
     assert b.pheromone.values[1, 1] > 0.9  # a's cell, known to b from the whole map

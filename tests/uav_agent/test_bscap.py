@@ -1,5 +1,5 @@
-"""BS-CAP selection, its connectivity terms, collision avoidance, ConCov, random waypoint
-and the registry. Expected values are worked by hand in the comments."""
+"""BS-CAP selection, its connectivity terms, collision avoidance, random waypoint and the
+registry (ConCov: test_concov.py). Expected values are worked by hand in the comments."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
+from uav_agent.config.enums import BsConnectivity
 from uav_agent.mobility.bscap import BscapModel, BscapParams, pick_best, select_waypoint
 from uav_agent.mobility.collision import AvoidanceParams, avoidance_waypoint
-from uav_agent.mobility.concov import ConcovModel, ConcovParams
 from uav_agent.mobility.connectivity import (
     alpha_weight,
     degree_and_local_bs_connected,
@@ -32,7 +32,8 @@ from uav_agent.mobility.sectors import candidate_cell, forward_sectors, sector_o
 
 R = 1000.0
 GRID = Grid()
-NO_AVOID = BscapParams(avoidance_enabled=False)
+# Hand-worked distances below use the full range R (no margin from planned points).
+NO_AVOID = BscapParams(avoidance_enabled=False, planned_range_fraction=1.0)
 
 
 def rng(seed: int = 0) -> np.random.Generator:
@@ -53,6 +54,9 @@ def nb(
         fix_time_s=0.0,
         next_waypoint=planned,
         hop_count=hop,
+        # A neighbour with a route plans one too (its planned point reaches its parent's):
+        # the distributed rule then counts exactly the neighbours the one-hop rule counts.
+        planned_hop_count=hop,
     )
 
 
@@ -190,7 +194,7 @@ def test_oracle_rule_follows_a_chain_of_waypoints() -> None:
 
 
 def test_oracle_flag_needs_oracle_view() -> None:
-    params = BscapParams(oracle_connectivity=True, avoidance_enabled=False)
+    params = BscapParams(connectivity=BsConnectivity.ORACLE, avoidance_enabled=False)
     with pytest.raises(ValueError):
         select_waypoint(0.0, arrived((3050.0, 3050.0), 0.0), [], PheromoneMap(GRID), rng(), params)
     view = OracleView({1: (3050.0, 2300.0), 2: (3050.0, 1400.0), 3: (3050.0, 600.0)})
@@ -417,40 +421,7 @@ def test_avoidance_dead_reckons_neighbour_from_its_fix_time() -> None:
     assert a is not None and a.predicted_separation_m == pytest.approx(250.0)
 
 
-# --- ConCov and random waypoint ---------------------------------------------------------
-
-
-def concov_decide(own: OwnState, neighbours: list[NeighbourView]) -> tuple[Reason, Vec2]:
-    d = ConcovModel(ConcovParams(avoidance_enabled=False)).next_waypoint(
-        0.0, own, neighbours, PheromoneMap(GRID), rng()
-    )
-    return d.reason, d.waypoint
-
-
-def test_concov_repulsion_pushes_away_from_neighbour() -> None:
-    # Neighbour 400 m east, no route: force 0.5 x 0.6 west -> waypoint 200 m west.
-    reason, wp = concov_decide(
-        OwnState(0, (3000.0, 3000.0), 0.0, 20.0), [nb(1, (3400.0, 3000.0), None)]
-    )
-    assert reason == Reason.POTENTIAL_FIELD
-    assert wp == pytest.approx((2800.0, 3000.0))
-
-
-def test_concov_attraction_only_beyond_point_six_r() -> None:
-    own = OwnState(0, (3000.0, 3000.0), 0.0, 20.0)
-    # 800 m north, hop 1: 0.5 x (0, -0.2) + 0.5 x (0, 1) = (0, 0.4) -> north.
-    _, wp = concov_decide(own, [nb(1, (3000.0, 3800.0), 1)])
-    assert wp == pytest.approx((3000.0, 3200.0))
-    # 500 m north: no attraction, only the 0.5 repulsion -> south.
-    _, wp = concov_decide(own, [nb(1, (3000.0, 3500.0), 1)])
-    assert wp == pytest.approx((3000.0, 2800.0))
-
-
-def test_concov_edge_repulsion_and_hold_heading() -> None:
-    reason, wp = concov_decide(OwnState(0, (100.0, 3000.0), 0.0, 20.0), [])
-    assert reason == Reason.POTENTIAL_FIELD and wp == pytest.approx((300.0, 3000.0))
-    reason, wp = concov_decide(OwnState(0, (3000.0, 3000.0), math.pi / 2, 20.0), [])
-    assert reason == Reason.HOLD_HEADING and wp == pytest.approx((3200.0, 3000.0))
+# --- random waypoint (ConCov: test_concov.py) ----------------------------------------
 
 
 def test_random_waypoint_draws_cell_centres_deterministically() -> None:

@@ -24,6 +24,7 @@ from uav_agent.config import (
     with_overrides,
 )
 from uav_agent.config.convert import schema_fields
+from uav_agent.config.enums import BsConnectivity
 from uav_agent.config.render import (
     DOCS_BEGIN,
     DOCS_END,
@@ -274,7 +275,11 @@ def test_unknown_enum_name_names_file_and_field(scenario_dir: Path) -> None:
     [
         ("swarm:\n  uavs: true", "swarm.uavs: expected an integer >= 1, got true"),
         ("swarm:\n  uavs: 30.0", "swarm.uavs: expected an integer >= 1, got 30.0"),
-        ("mobility:\n  oracle_connectivity: 1", "oracle_connectivity: expected true or false"),
+        ("mobility:\n  connectivity: 1", "mobility.connectivity: expected one of"),
+        (
+            "mobility:\n  oracle_connectivity: true",
+            "mobility.oracle_connectivity: replaced by mobility.connectivity",
+        ),
         ("swarm:\n  speed_mps: .inf", "swarm.speed_mps: expected a number in (0, 100], got inf"),
         ("swarm: 5", "swarm: expected a mapping, got 5"),
         ("name: 5", "name: expected a string, got 5"),
@@ -373,14 +378,14 @@ def test_set_overrides_apply() -> None:
             "radio.data_rate_mbps=3.5",
             "targets.set=null",
             "targets.positions_m=[[1000, 2000], [4000, 4500]]",
-            "mobility.oracle_connectivity=true",
+            "mobility.connectivity=oracle",
         ],
     )
     assert scenario.swarm.uavs == 50
     assert scenario.routing.scheme is RoutingScheme.PIPE
     assert scenario.radio.data_rate_mbps == 3.5
     assert scenario.target_positions == ((1000.0, 2000.0), (4000.0, 4500.0))
-    assert scenario.mobility.oracle_connectivity is True
+    assert scenario.mobility.connectivity is BsConnectivity.ORACLE
     later = load_scenario(SCENARIOS / "c1.yaml", ["swarm.uavs=40", "swarm.uavs=45"])
     assert later.swarm.uavs == 45
 

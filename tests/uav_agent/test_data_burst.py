@@ -24,7 +24,7 @@ BURST = DataBurst(7, 1000, 30, 1000.5, 1500 * 8 / 3.5e6, 3.0, 1)
 PACKET = DataBurstPacket.from_burst(BURST, 12, 20, 0x01020304, 1500)
 # Worked field by field in docs/wire-format.md.
 PACKET_HEX = (
-    "50010a001d"  # header: magic, version 1, DATA_BURST (10), body 29 bytes
+    "50020a001d"  # header: magic, version 2, DATA_BURST (10), body 29 bytes
     "000c"  # sender 12
     "0014"  # next hop 20
     "01020304"  # frame seq
@@ -275,8 +275,8 @@ def test_header_problems_are_refused() -> None:
         DataBurstPacket.decode(data + b"\x00")
     with pytest.raises(WireFormatError, match=r"^DATA_BURST: header type is ACK"):
         DataBurstPacket.decode(LinkAck(1, 2).encode())
-    with pytest.raises(WireFormatError, match=r"^Header\.version: 2 not supported"):
-        DataBurstPacket.decode(data[:1] + b"\x02" + data[2:])
+    with pytest.raises(WireFormatError, match=r"^Header\.version: 1 not supported"):
+        DataBurstPacket.decode(data[:1] + b"\x01" + data[2:])
     with pytest.raises(WireFormatError, match=r"^Header\.magic"):
         DataBurstPacket.decode(b"\x00" + data[1:])
     with pytest.raises(WireFormatError, match=r"^Header: 0 bytes"):

@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from uav_agent.mesh.hello import Hello, MaskAnnouncement, NeighbourEntry
+from uav_agent.mesh.hello import Hello, MaskAnnouncement, NeighbourEntry, PlannedEntry
 from uav_agent.mesh.neighbours import NeighbourRecord
 from uav_agent.mobility.mask import MaskOrientation
 from uav_agent.mobility.records import (
@@ -43,6 +43,12 @@ CASES: list[tuple[type, tuple[Any, ...], tuple[Any, ...]]] = [
             (_ENTRY,),
             True,
             42,
+            3,
+            8,
+            41,
+            (100.0, 200.0),
+            50.0,
+            (PlannedEntry(8, (6, 8), 0),),
         ),
         (3, 1.5, (10.0, 20.0), (1.0, -2.0), (4, 5), tuple(range(25)), 2, 80.0, 1),
     ),
@@ -51,7 +57,7 @@ CASES: list[tuple[type, tuple[Any, ...], tuple[Any, ...]]] = [
     (NeighbourRecord, (_HELLO, 4.0, 8.0), (_HELLO, 0.0, 4.0)),
     (
         NeighbourView,
-        (5, (1.0, 2.0), (3.0, 4.0), 7.5, (9.0, 9.0), 3),
+        (5, (1.0, 2.0), (3.0, 4.0), 7.5, (9.0, 9.0), 3, 4, (9.0, 9.5), 50.0, ((1.0, 1.0),)),
         (5, (1.0, 2.0), (0.0, 0.0), 0.0, None, None),
     ),
     (OwnState, (1, (2.0, 3.0), 0.5, 20.0, (4.0, 5.0)), (1, (2.0, 3.0), 0.5, 20.0)),

@@ -19,6 +19,7 @@ from uav_agent.mesh.hello import (
     Hello,
     MaskAnnouncement,
     NeighbourEntry,
+    PlannedEntry,
     _pack_patch_checked,
     pack_patch,
     patch_from_array,
@@ -49,10 +50,16 @@ FULL = Hello(
     mask=MaskAnnouncement((30, 15), MaskOrientation.NORTH_SOUTH),
     neighbours=(NeighbourEntry(12, 45.6, 55.5, 2, True),),
     bs_seq=16909060,
+    planned_hop_count=2,
+    planned_parent=12,
+    planned_seq=16909060,
+    loiter_centre=(3000.0, 1450.25),
+    loiter_radius_m=120.5,
+    planned_neighbours=(PlannedEntry(12, (31, 14), 0),),
 )
 # Worked field by field in docs/wire-format.md.
 FULL_HEX = (
-    "500101003d"  # header: magic, version 1, HELLO, body 61 bytes
+    "5002010055"  # header: magic, version 2, HELLO, body 85 bytes
     "0007"  # node id 7
     "0001e240"  # send time 123456 ms
     "000498b2"
@@ -68,12 +75,22 @@ FULL_HEX = (
     "03"  # flags: mask, north-south
     "1e0f"  # mask centre (30, 15)
     "01020304"  # BS sequence number 16909060
+    "02"  # planned hop count 2
+    "000c"  # planned parent 12
+    "01020304"  # planned sequence number 16909060
+    "04b5"  # loiter radius 1205 dm = 120.5 m
+    "000493e0"
+    "00023681"  # loiter centre 300000 cm, 145025 cm
+    "01"  # one planned entry
     "01"  # one neighbour entry
     "000c"
     "01c8"
     "15ae"
     "02"
     "01"  # id 12, LLT 45.6 s, En 55.5 %, IL 2, link active
+    "000c"
+    "1f0e"
+    "0000"  # planned entry: id 12, next-waypoint cell (31, 14), parent 0 (the BS)
 )
 
 MINIMAL = Hello(
@@ -88,7 +105,7 @@ MINIMAL = Hello(
     il=0,
 )
 MINIMAL_HEX = (
-    "5001010035"
+    "5002010047"
     "0001"
     "00000000"
     "00000000"
@@ -102,7 +119,14 @@ MINIMAL_HEX = (
     "00"
     "ffff"  # no mask
     "00000000"  # no BS sequence number known
-    "00"
+    "ff"
+    "ffff"
+    "00000000"  # no planned route
+    "0000"
+    "00000000"
+    "00000000"  # not loitering
+    "00"  # no planned entries
+    "00"  # no neighbour entries
 )
 
 
@@ -120,10 +144,10 @@ def test_docs_quote_the_pinned_vectors() -> None:
 
 
 def test_exact_sizes() -> None:
-    assert len(MINIMAL.encode()) == 58 == Hello.size_for(0) == MINIMAL.encoded_size
-    assert len(FULL.encode()) == 66 == Hello.size_for(1)
-    many = replace(FULL, neighbours=FULL.neighbours * 10)
-    assert len(many.encode()) == 58 + 8 * 10 == many.encoded_size
+    assert len(MINIMAL.encode()) == 76 == Hello.size_for(0) == MINIMAL.encoded_size
+    assert len(FULL.encode()) == 90 == Hello.size_for(1, 1) == FULL.encoded_size
+    many = replace(FULL, neighbours=FULL.neighbours * 10, planned_neighbours=())
+    assert len(many.encode()) == 76 + 8 * 10 == many.encoded_size
 
 
 def test_round_trip_east_west_mask_and_inactive_link() -> None:
@@ -158,7 +182,7 @@ def test_patch_from_pheromone_map() -> None:
 
 def test_peek_type_and_header() -> None:
     assert peek_type(FULL.encode()) == PacketType.HELLO
-    assert PacketHeader.decode(FULL.encode()).body_length == 61
+    assert PacketHeader.decode(FULL.encode()).body_length == 85
     assert HEADER_SIZE == 5
 
 
@@ -181,7 +205,8 @@ B = HEADER_SIZE  # body offsets below are relative to the body
         (bytes.fromhex(MINIMAL_HEX)[:-1], "Header.body_length"),
         (bytes.fromhex(MINIMAL_HEX) + b"\x00", "Header.body_length"),
         (corrupt(MINIMAL_HEX, 0, 0x51), "Header.magic"),
-        (corrupt(MINIMAL_HEX, 1, 2), "Header.version"),
+        (corrupt(MINIMAL_HEX, 1, 1), "Header.version"),  # version 1 (no planned route)
+        (corrupt(MINIMAL_HEX, 1, 3), "Header.version"),
         (corrupt(MINIMAL_HEX, 2, 0), "Header.type"),
         (corrupt(MINIMAL_HEX, 2, 2), "HELLO: header type is RREQ"),
         (corrupt(MINIMAL_HEX, B + 18, 0x00), "Hello.next_waypoint_cell"),  # (0, 255)
@@ -193,7 +218,13 @@ B = HEADER_SIZE  # body offsets below are relative to the body
         (corrupt(MINIMAL_HEX, B + 46, 0x00, 0x00), "Hello.mask_cell"),  # cell, no flag
         (corrupt(MINIMAL_HEX, B + 45, 0x02), "Hello.mask_cell"),  # orientation, no flag
         (corrupt(MINIMAL_HEX, B + 46, 0x00), "Hello.mask_cell"),  # (0, 255): half none
-        (corrupt(FULL_HEX, B + 60, 0x02), "Hello.neighbours[0].flags"),
+        (corrupt(FULL_HEX, B + 78, 0x02), "Hello.neighbours[0].flags"),
+        (corrupt(MINIMAL_HEX, B + 53, 0x00, 0x07), "Hello.planned_parent"),  # no route, parent
+        (corrupt(MINIMAL_HEX, B + 52, 0x02), "Hello.planned_parent"),  # a route, no parent
+        (corrupt(MINIMAL_HEX, B + 55, 0x00, 0x00, 0x00, 0x09), "Hello.planned_parent"),  # seq
+        (corrupt(MINIMAL_HEX, B + 61, 0x00, 0x00, 0x00, 0x01), "Hello.loiter_centre"),
+        (corrupt(FULL_HEX, B + 81, 0x00, 0xFF), "Hello.planned_neighbours[0].cell"),
+        (corrupt(FULL_HEX, B + 83, 0xFF, 0xFF), "Hello.planned_neighbours[0].parent"),
     ],
 )
 def test_bad_bytes_raise_wire_format_error_naming_field(data: bytes, field: str) -> None:
@@ -220,10 +251,49 @@ def test_body_ending_inside_bs_seq_names_it() -> None:
 
 def test_bs_seq_sits_before_the_neighbour_count() -> None:
     data = bytearray(replace(MINIMAL, bs_seq=0xFFFFFFFE).encode())
-    assert data[B + 48 : B + 53].hex() == "fffffffe00"
-    data[B + 52] = 1  # the count byte, now at body offset 52
+    assert data[B + 48 : B + 53].hex() == "fffffffeff"  # then the planned hop count
+    data[B + 70] = 1  # the neighbour count byte, at body offset 70
     with pytest.raises(WireFormatError, match=r"^Hello\.neighbours\[0\]\.node_id: truncated"):
         Hello.decode(bytes(data))
+
+
+def test_planned_count_beyond_body_is_truncation() -> None:
+    data = bytearray.fromhex(MINIMAL_HEX)
+    data[-2] = 1  # claims one planned entry, has none
+    with pytest.raises(WireFormatError, match=r"^Hello\.planned_neighbours\[0\]\.node_id"):
+        Hello.decode(bytes(data))
+
+
+def test_planned_route_round_trips_in_its_canonical_forms() -> None:
+    bs = replace(MINIMAL, hop_count=0, planned_hop_count=0, planned_seq=7)
+    routed = replace(MINIMAL, planned_hop_count=254, planned_parent=65534, planned_seq=2**32 - 1)
+    loiter = replace(MINIMAL, loiter_centre=(-21474836.48, 21474836.47), loiter_radius_m=6553.5)
+    entries = tuple(PlannedEntry(k, (k % 60, 59), 65534) for k in range(255))
+    many = replace(MINIMAL, planned_neighbours=entries)
+    for h in (bs, routed, loiter, many):
+        assert Hello.decode(h.encode()) == h
+        assert len(h.encode()) == h.encoded_size
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"planned_hop_count": None, "planned_parent": 3},  # no route names no parent
+        {"planned_hop_count": None, "planned_seq": 1},  # ... and no sequence number
+        {"planned_hop_count": 0, "planned_parent": 3},  # the BS has no parent
+        {"planned_hop_count": 2},  # a route names its parent
+        {"planned_hop_count": 255, "planned_parent": 1},  # 255 is the wire's "none"
+        {"planned_hop_count": 1, "planned_parent": 0xFFFF},  # 0xffff is the wire's "none"
+        {"loiter_radius_m": 50.0},  # a radius without a centre
+        {"loiter_centre": (1.0, 2.0)},  # a centre without a radius
+        {"loiter_centre": (1.0, 2.0), "loiter_radius_m": 7000.0},  # radius over u16 dm
+        {"loiter_centre": (3e7, 2.0), "loiter_radius_m": 50.0},  # centre over i32 cm
+        {"planned_neighbours": (PlannedEntry(3, (1, 2), 0xFFFF),)},  # an entry names a parent
+    ],
+)
+def test_non_canonical_planned_fields_refuse_to_encode(changes: dict[str, Any]) -> None:
+    with pytest.raises(WireFormatError, match=r"^Hello\.(planned|loiter)"):
+        replace(MINIMAL, **changes).encode()
 
 
 def test_neighbour_count_beyond_body_is_truncation() -> None:

@@ -47,7 +47,7 @@ def test_params_defaults_and_derived() -> None:
 
 
 def test_tick_generates_and_expires_with_the_route_split() -> None:
-    r = layer()
+    r = layer(max_hold_s=100.0)  # TTL expiry alone: no head drop for queueing 3.5 s
     r.start_flow(0.0, flow_id=0)  # 2 Mbit/s: a packet every 6 ms, deadlines 3.000, 3.006 ...
     r.tick(0.05, yes)  # gen 0.000 .. 0.048: 9 packets
     assert r.backlog() == 9
@@ -135,7 +135,7 @@ def test_serve_joins_what_continues_and_keeps_flows_apart() -> None:
 
 
 def test_serve_drops_stale_packets_first() -> None:
-    r = layer()
+    r = layer(max_hold_s=100.0)
     r.receive(0.0, 3, DataBurst(4, 0, 3, 0.0, 1.0, 1.0), is_destination=False)  # due 1, 2, 3
     txs = r.serve(2.5, 10, lambda f: 8)
     assert [t.burst.first_seq for t in txs] == [2]

@@ -180,12 +180,45 @@ def test_edf_pop_never_creates_or_loses_packets(
     assert (len(q), q.bursts()) == (0, 0)
 
 
-def test_default_pop_serves_the_most_urgent_burst_whole() -> None:
-    q = TxQueue(100)
-    q.push(DataBurst(1, 0, 4, 0.0, 1.0, 3.0))  # deadlines 3, 4, 5, 6
-    q.push(DataBurst(2, 0, 4, 0.5, 1.0, 3.0))  # deadlines 3.5, 4.5, 5.5, 6.5
-    out = q.pop(6, lambda f: True)
-    # Burst-granular EDF: flow 1's burst whole, then the first two of flow 2's.
-    assert out == [DataBurst(1, 0, 4, 0.0, 1.0, 3.0), DataBurst(2, 0, 2, 0.5, 1.0, 3.0)]
-    assert q.peek() == [DataBurst(2, 2, 2, 2.5, 1.0, 3.0)]
+def test_default_pop_serves_bursts_whole_when_all_fit_and_exact_edf_otherwise() -> None:
+    def fresh() -> TxQueue:
+        q = TxQueue(100)
+        q.push(DataBurst(1, 0, 4, 0.0, 1.0, 3.0))  # deadlines 3, 4, 5, 6
+        q.push(DataBurst(2, 0, 4, 0.5, 1.0, 3.0))  # deadlines 3.5, 4.5, 5.5, 6.5
+        return q
+
+    # Slots for all 8: which packets leave does not depend on the order, bursts stay whole.
+    q = fresh()
+    assert q.pop(8, always) == [
+        DataBurst(1, 0, 4, 0.0, 1.0, 3.0),
+        DataBurst(2, 0, 4, 0.5, 1.0, 3.0),
+    ]
+    # Slots for 6 of 8: exact EDF picks the 6 earliest deadlines, alternating flows (whole
+    # bursts would have sent flow 1's four and two of flow 2's).
+    q = fresh()
+    out = q.pop(6, always)
+    assert packets(out) == [
+        (3.0, 1, 0),
+        (3.5, 2, 0),
+        (4.0, 1, 1),
+        (4.5, 2, 1),
+        (5.0, 1, 2),
+        (5.5, 2, 2),
+    ]
+    assert packets(q.peek()) == [(6.0, 1, 3), (6.5, 2, 3)]
     assert len(q) == 2
+
+
+def test_drop_held_takes_heads_queued_too_long() -> None:
+    q = TxQueue(100)
+    q.push(DataBurst(1, 0, 4, 0.0, 1.0, 30.0), now=1.0)
+    q.push(DataBurst(1, 4, 2, 4.0, 1.0, 30.0), now=2.0)
+    q.push(DataBurst(2, 0, 3, 0.0, 1.0, 30.0), now=1.6)
+    assert q.drop_held(1.5, 0.5) == []  # arrived at 1.0: not before 1.5 - 0.5
+    assert q.drop_held(2.05, 0.5) == [DataBurst(1, 0, 4, 0.0, 1.0, 30.0)]
+    assert (len(q), q.packets_of(1), q.packets_of(2)) == (5, 2, 3)
+    # A split tail keeps its arrival time: serving 1 of flow 2 leaves 2 that arrived at 1.6.
+    assert packets(q.pop(1, lambda f: f == 2)) == [(30.0, 2, 0)]
+    assert q.drop_held(2.2, 0.5) == [DataBurst(2, 1, 2, 1.0, 1.0, 30.0)]
+    assert q.drop_held(10.0, 0.5) == [DataBurst(1, 4, 2, 4.0, 1.0, 30.0)]
+    assert len(q) == 0

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from tests.uav_agent.routing_net import RoutingNet
 from uav_agent.mesh.routing_packets import Rerr, Rrep, Rreq
 from uav_agent.routing.base import FlowState, RoutingParams
@@ -119,43 +121,69 @@ def test_aodv_entries_expire_without_traffic() -> None:
     assert net.route(1) == (1, 2, 0)  # the source's route does not time out
 
 
-def test_discovery_retries_double_then_fail_then_back_off() -> None:
-    # A lone source: nobody answers. T = 1 s, 2 retries: RREQs at 10, 11, 13; failed at 17;
-    # a new discovery after the 10 s backoff, at 27.
-    net = RoutingNet("aodv", {1: (500.0, 5000.0)})
+def test_discovery_retries_on_rfc_3561_schedule_then_starts_again_at_once() -> None:
+    # A lone source: nobody answers. RFC 3561 6.3: the wait after attempt k is
+    # NET_TRAVERSAL_TIME x 2^k, NET_TRAVERSAL_TIME = 2 x 40 ms x 15 hops = 1.2 s; 2 retries:
+    # RREQs at 10, 11.2, 13.6; given up at 18.4, and a new discovery at once (no hold-off:
+    # a continuous flow always has data), on the same schedule again.
+    params = RoutingParams(scheme="aodv")
+    assert params.net_traversal_time_s == pytest.approx(1.2)
+    assert [params.rrep_wait_s(k) for k in range(3)] == pytest.approx([1.2, 2.4, 4.8])
+    net = RoutingNet("aodv", {1: (500.0, 5000.0)}, params=params)
     net.run_until(10.0)
     src = net.routing[1]
     src.start_flow(10.0, 1)
     assert src.flow_state(1) == FlowState.DISCOVERING
-    assert src.get_timer() == 11.0
+    assert src.get_timer() == pytest.approx(11.2)
     src.handle_timer(10.5)  # early: nothing happens
-    assert src.get_timer() == 11.0
-    net.run_until(11.0)
-    assert src.get_timer() == 13.0
-    net.run_until(13.0)
-    assert src.get_timer() == 17.0
-    net.run_until(17.0)
-    assert src.flow_state(1) == FlowState.IDLE and src.get_timer() == 27.0
-    net.run_until(27.0)
-    assert src.flow_state(1) == FlowState.DISCOVERING and src.get_timer() == 28.0
+    assert src.get_timer() == pytest.approx(11.2)
+    net.run_until(11.2)
+    assert src.get_timer() == pytest.approx(13.6)
+    net.run_until(13.6)
+    assert src.get_timer() == pytest.approx(18.4)
+    net.run_until(18.4)
+    assert src.flow_state(1) == FlowState.DISCOVERING
+    assert src.get_timer() == pytest.approx(19.6)
+    net.run_until(30.0)
     got = [(r.time_s, r.kind, r.details.get("attempt")) for r in net.records if r.node_id == 1]
-    assert got == [
+    expected = [
         (10.0, "discovery", 0),
-        (11.0, "discovery", 1),
-        (13.0, "discovery", 2),
-        (17.0, "discovery_failed", None),
-        (27.0, "discovery", 0),
+        (11.2, "discovery", 1),
+        (13.6, "discovery", 2),
+        (18.4, "discovery_failed", None),
+        (18.4, "discovery", 0),
+        (19.6, "discovery", 1),
+        (22.0, "discovery", 2),
+        (26.8, "discovery_failed", None),
+        (26.8, "discovery", 0),
+        (28.0, "discovery", 1),
     ]
+    assert [(k, a) for _, k, a in got] == [(k, a) for _, k, a in expected]
+    assert [t for t, _, _ in got] == pytest.approx([t for t, _, _ in expected])
     rreqs = [d.packet for d in net.sent_of(Rreq, 1)]
-    assert [p.rreq_id for p in rreqs if isinstance(p, Rreq)] == [1, 2, 3, 4]
+    assert [p.rreq_id for p in rreqs if isinstance(p, Rreq)] == list(range(1, 9))
+
+
+def test_discovery_holdoff_delays_the_next_discovery() -> None:
+    # With a hold-off (not RFC 3561's default), the source waits in IDLE before starting again.
+    params = RoutingParams(scheme="aodv", discovery_holdoff_s=5.0)
+    net = RoutingNet("aodv", {1: (500.0, 5000.0)}, params=params)
+    src = net.routing[1]
+    src.start_flow(0.0, 1)
+    net.run_until(8.5)
+    assert src.flow_state(1) == FlowState.IDLE
+    assert src.get_timer() == pytest.approx(8.4 + 5.0)
+    net.run_until(13.5)
+    assert src.flow_state(1) == FlowState.DISCOVERING
+    assert len(net.records_of("discovery", node=1)) == 4
 
 
 def test_late_timer_call_catches_up() -> None:
     net = RoutingNet("aodv", {1: (500.0, 5000.0)})
     src = net.routing[1]
     src.start_flow(10.0, 1)
-    src.handle_timer(12.5)  # late: the first timeout (11) fires now, the retry waits 2 s
-    assert src.get_timer() == 14.5
+    src.handle_timer(12.5)  # late: the first timeout (11.2) fires now, the retry waits 2.4 s
+    assert src.get_timer() == pytest.approx(14.9)
     assert [r.details["attempt"] for r in src.records() if r.kind == "discovery"] == [0, 1]
 
 
@@ -171,4 +199,4 @@ def test_unknown_state_event_pairs_are_ignored_and_counted() -> None:
         (FlowState.DISCOVERING, FlowEvent.START): 1,
         (FlowState.DISCOVERING, FlowEvent.LINK_BREAK): 1,
     }
-    assert src.get_timer() == 1.0  # the discovery timer was not disturbed
+    assert src.get_timer() == pytest.approx(1.2)  # the discovery timer was not disturbed

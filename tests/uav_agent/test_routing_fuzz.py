@@ -34,6 +34,7 @@ KINDS = {
     "route_switch",
     "route_break",
     "discovery_failed",
+    "rediscovery",
     "mask_on",
     "mask_off",
     "relay_on",

@@ -8,7 +8,10 @@ Geometry: the diamond of ``test_routing_aodv`` (R = 1000 m, BS at (3000, 200))::
     A(2) 2450,900   B(3) 3550,900
 
 Distances to the BS: S 1400, A = B 890.2, C 2100, D 1476.3. So only A and B are closer to
-the BS than S; D hears A's copy too, but is farther from the BS than A.
+the BS than S; D hears A's copy too, but is farther from the BS than A. The diamond tests
+run the strictly-closer rule (:data:`STRICT`, slack 0: D is 76 m farther than S and would
+pass the default 250 m slack); the default slack has tests of its own
+(``test_route_maintenance``, ``test_grid_routes_and_directed_forwarding``).
 """
 
 from __future__ import annotations
@@ -25,11 +28,14 @@ from uav_agent.routing.pipe import PipeRouting
 
 SB = math.hypot(550.0, 700.0)  # 890.2247: S-A, S-B, A-BS, B-BS
 ENERGIES = {1: 90.0, 2: 80.0, 3: 50.0, 4: 90.0, 5: 90.0}
+STRICT = RoutingParams(scheme="pipe", rreq_distance_slack_m=0.0)
+"""The strictly-closer direction rule, which the diamond's geometry was drawn for."""
 
 
 def pipe_diamond(**kw: object) -> RoutingNet:
     """The diamond under Pipe, with a busy link A-D (other traffic) that raises the IL
     around A, so that the cost prefers B."""
+    kw.setdefault("params", STRICT)
     net = RoutingNet("pipe", DIAMOND, energies=ENERGIES, **kw)  # type: ignore[arg-type]
     net.set_busy(2, 5)
     net.run_until(T0)
@@ -97,13 +103,13 @@ def test_pipe_source_picks_the_least_cost_route_and_sets_it_up() -> None:
 
 def test_pipe_skips_low_energy_nodes() -> None:
     # En_th = 20 %: at 20.0 B does not forward (En must be > En_th); at 20.01 it does.
-    net = RoutingNet("pipe", DIAMOND, energies={**ENERGIES, 3: 20.0})
+    net = RoutingNet("pipe", DIAMOND, params=STRICT, energies={**ENERGIES, 3: 20.0})
     net.run_until(T0)
     net.start_flow(1)
     net.run_until(T0 + 0.1)
     assert sorted(d.sender for d in net.sent_of(Rreq)) == [1, 2]
     assert net.r(3).counters["rreq_low_energy"] == 1
-    net = RoutingNet("pipe", DIAMOND, energies={**ENERGIES, 3: 20.01})
+    net = RoutingNet("pipe", DIAMOND, params=STRICT, energies={**ENERGIES, 3: 20.01})
     net.run_until(T0)
     net.start_flow(1)
     net.run_until(T0 + 0.1)
@@ -114,7 +120,7 @@ def test_pipe_skips_low_energy_nodes() -> None:
 def test_pipe_skips_links_shorter_lived_than_the_ttl(speed: float, forwards: bool) -> None:
     # B flies straight away from S, 890.2 m away: LLT = (1000 - 890.2) / v, i.e. 2.74 s at
     # 40 m/s (<= TTL = 3 s: B must not forward) and 5.49 s at 20 m/s (it forwards).
-    net = RoutingNet("pipe", DIAMOND, energies=ENERGIES)
+    net = RoutingNet("pipe", DIAMOND, params=STRICT, energies=ENERGIES)
     net.run_until(T0)
     net.nodes[3].set_motion(T0, None, away_from_s(DIAMOND[3], speed))
     net.start_flow(1)
@@ -130,7 +136,7 @@ def test_pipe_skips_links_shorter_lived_than_the_ttl(speed: float, forwards: boo
 
 
 def test_pipe_bs_answers_distinct_copies_within_the_window_only() -> None:
-    net = RoutingNet("pipe", DIAMOND, data_period_s=None)
+    net = RoutingNet("pipe", DIAMOND, params=STRICT, data_period_s=None)
     net.run_until(T0)
     bs = net.routing[0]
 
@@ -150,7 +156,7 @@ def test_pipe_bs_answers_distinct_copies_within_the_window_only() -> None:
 
 
 def test_pipe_relay_forwards_at_most_three_distinct_copies() -> None:
-    net = RoutingNet("pipe", DIAMOND, data_period_s=None)
+    net = RoutingNet("pipe", DIAMOND, params=STRICT, data_period_s=None)
     net.run_until(T0)
     a = net.routing[2]
     for hop in (11, 12, 12, 13, 14, 15):  # five distinct paths, one repeated, via S
@@ -220,26 +226,43 @@ def test_lifetime_below_ttl_switches_inside_the_pipe_without_a_break() -> None:
     assert net.routing[3].next_hop(net.now, 1) is None
 
 
-def test_no_admissible_route_in_the_pipe_starts_a_discovery() -> None:
+def test_no_admissible_route_in_the_pipe_rediscovers_and_keeps_the_route() -> None:
     # A chain S(1)-A(2)-BS: S at (3000, 1800) is 900 m from A. S flies north at 10 m/s from
     # 10.1 s: LLT(S, A) = 100 / 10 - (t - 10.1), <= 3 s from 17.1 s. The Notify_Source
     # arriving at 17.008 still sees 3.09 s; the one at 19.008 sees 1.09 s and the pipe holds
-    # no other route: the route is over, and a new discovery starts.
+    # no other route: a new discovery starts, and the route keeps carrying the flow (make
+    # before break) until S's data to A goes unacknowledged (S leaves A at 20.1; the data
+    # of 20.5 fails): then, and only then, the route breaks (reason link).
     net = RoutingNet("pipe", {1: (3000.0, 1800.0), 2: (3000.0, 900.0)})
     net.run_until(T0)
     net.start_flow(1)
     net.move(1, 10.1, velocity=(0.0, 10.0))
-    net.run_until(19.5)
+    net.run_until(19.01)
     kinds = [r.kind for r in net.records if r.node_id == 1]
-    assert kinds[:4] == ["discovery", "rrep_choice", "route_up", "route_break"]
+    assert kinds[:4] == ["discovery", "rrep_choice", "route_up", "rediscovery"]
+    (redisc,) = net.records_of("rediscovery")
+    assert redisc.details == {"flow": 1, "route": [1, 2, 0], "reason": "lifetime"}
+    assert redisc.time_s == pytest.approx(19.008)
+    second = net.records_of("discovery")[1]
+    assert second.details == {"flow": 1, "rreq_id": 2, "attempt": 0}
+    assert second.time_s == redisc.time_s
+    assert net.routing[1].flow_state(1) == FlowState.REDISCOVERING
+    assert net.route(1) == (1, 2, 0) and net.next_hops(1, [1, 2]) == {1: 2, 2: 0}
+    delivered = net.data_delivered[1]
+    net.run_until(20.4)
+    assert net.data_delivered[1] == delivered + 2  # 19.5 and 20.0 still arrive
+    assert not net.records_of("route_break")
+    net.run_until(21.0)
     (brk,) = net.records_of("route_break")
-    assert brk.details == {"flow": 1, "route": [1, 2, 0], "reason": "no_valid_route"}
-    assert brk.time_s == pytest.approx(19.008)
-    rediscovery = net.records_of("discovery")[1]
-    assert rediscovery.details == {"flow": 1, "rreq_id": 2, "attempt": 0}
-    assert rediscovery.time_s == brk.time_s
+    assert brk.details == {"flow": 1, "route": [1, 2, 0], "reason": "link"}
+    assert brk.time_s == pytest.approx(20.5)
+    # The discovery runs on without a route, on its own schedule (retry due at 20.208).
+    assert net.routing[1].flow_state(1) == FlowState.DISCOVERING
+    assert net.route(1) is None
+    assert [r.details["attempt"] for r in net.records_of("discovery")] == [0, 0, 1]
     assert not net.records_of("route_switch")
-    # A refuses to forward the new RREQ (the S-A link is about to go).
+    # A refuses to forward the new RREQ (the S-A link is about to go); the retry of 20.208
+    # no longer reaches it.
     assert net.r(2).counters["rreq_short_link"] == 1
 
 
@@ -287,7 +310,7 @@ def test_energy_tolerance_switches_preemptively() -> None:
 def test_fallback_route_when_nothing_is_admissible() -> None:
     # Every route has En_R <= 20.03 (S itself at 20.02): the source takes the shortest
     # anyway, cost None, and keeps it (no discovery every notify period).
-    net = RoutingNet("pipe", DIAMOND, energies={**ENERGIES, 1: 20.02})
+    net = RoutingNet("pipe", DIAMOND, params=STRICT, energies={**ENERGIES, 1: 20.02})
     net.run_until(T0)
     net.start_flow(1)
     net.run_until(20.0)
@@ -324,14 +347,16 @@ def test_grid_routes_and_directed_forwarding(scheme: str) -> None:
     if scheme == "aodv":
         assert forwarders == set(grid)  # flooding: everyone
         return
-    # Pipe: every forwarded copy came from a node farther from the BS than the forwarder.
+    # Pipe: every forwarded copy came from a node less than the slack (250 m) nearer to the
+    # BS than the forwarder.
+    slack = RoutingParams().rreq_distance_slack_m
     for d in net.sent_of(Rreq):
         p = d.packet
         assert isinstance(p, Rreq)
         if len(p.path) > 1:
             prev = p.path[-2]
-            assert dist(grid[d.sender]) < dist(grid[prev])
-    # 21 and 23 are farther from the BS than 22; the middle row forwards, the lowest row
-    # too (12 also forwards 11's and 13's copies: it is closer to the BS than they are).
-    assert forwarders == {22, 11, 12, 13, 1, 2, 3}
+            assert dist(grid[d.sender]) < dist(grid[prev]) + slack
+    # 21 and 23 are 114 m farther from the BS than 22: within the slack, they forward too
+    # (strictly closer, they would not); so do the middle and the lowest rows.
+    assert forwarders == {22, 21, 23, 11, 12, 13, 1, 2, 3}
     assert route[1] in {11, 12, 13} and route[2] in {1, 2, 3}

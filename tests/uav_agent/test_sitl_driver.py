@@ -78,7 +78,7 @@ def test_bursts_and_acks_for_someone_else_or_malformed_are_counted_and_dropped()
     burst = DataBurst(flow_id=5, first_seq=0, count=3, gen_time_s=1.0, interval_s=0.01, ttl_s=3.0)
     other = DataBurstPacket.from_burst(burst, 5, 7, 1, 1500).encode()
     d.on_frames(
-        1.0, [(5, other), (0, b"\x50\x01\x0a\x00\x02\x00\x00"), (0, LinkAck(0, 99).encode())]
+        1.0, [(5, other), (0, b"\x50\x02\x0a\x00\x02\x00\x00"), (0, LinkAck(0, 99).encode())]
     )
     assert d.counters["bursts_not_for_us"] == 1
     assert d.counters["bursts_malformed"] == 1

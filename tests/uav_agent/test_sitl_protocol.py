@@ -10,7 +10,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from uav_agent.adapters.lockstep_clock import LockstepClock
-from uav_agent.sitl.protocol import Ack, Phase, PhaseKind, Report, SyncError
+from uav_agent.core.agent import Role
+from uav_agent.sitl.protocol import Ack, OracleFrame, Phase, PhaseKind, Report, SyncError
 
 PINNED_PHASE = bytes.fromhex(
     "5350"  # magic "SP"
@@ -51,7 +52,7 @@ def test_the_docs_pin_the_same_phase_bytes() -> None:
 PINNED_ACK = bytes.fromhex(
     "5341"
     "01"
-    "07"  # magic "SA", version 1, flags busy | route | control_broadcast
+    "17"  # magic "SA", version 1, flags busy | route | control_broadcast | role relay (2 << 3)
     "0004"
     "00000009"
     "0002"  # node 4, seq 9, 2 control frames
@@ -67,10 +68,14 @@ PINNED_ACK = bytes.fromhex(
 
 
 def test_ack_round_trip_and_pinned_bytes() -> None:
-    a = Ack(4, 9, 2, 30, True, (2, 0), 100, True, 55, (7,), True)
+    a = Ack(4, 9, 2, 30, True, (2, 0), 100, True, 55, (7,), True, Role.RELAY)
     assert a.encode() == PINNED_ACK
     assert Ack.decode(PINNED_ACK) == a
     assert Ack.decode(Ack(1, 2).encode()) == Ack(1, 2)
+    for role in Role:
+        assert Ack.decode(Ack(1, 2, role=role).encode()).role is role
+    # A sender from before the role field leaves bits 3-4 clear: a searching UAV.
+    assert Ack.decode(PINNED_ACK[:3] + b"\x07" + PINNED_ACK[4:]).role is Role.SEARCH
     assert PINNED_ACK.hex() in "".join(Path("docs/sitl.md").read_text().split())
 
 
@@ -110,9 +115,63 @@ def test_bad_acks_and_reports_name_the_field() -> None:
         Report.decode(b'{"v":1,"id":1,"records":[[1,2]]}')
 
 
+PINNED_ORACLE = bytes.fromhex(
+    "534f"  # magic "SO"
+    "01"
+    "00"  # version 1, reserved
+    "0000000c"  # for STEP phase 12
+    "0002"  # two UAVs
+    "0001"
+    "40a7d40000000000"
+    "408a900000000000"  # UAV 1 flies to (3050, 850)
+    "0002"
+    "40a6450000000000"
+    "4092c00000000000"  # UAV 2 flies to (2850.5, 1200)
+)
+
+
+def test_oracle_frame_round_trip_and_pinned_bytes() -> None:
+    frame = OracleFrame(12, {1: (3050.0, 850.0), 2: (2850.5, 1200.0)})
+    assert frame.encode() == PINNED_ORACLE
+    assert OracleFrame.decode(PINNED_ORACLE) == frame
+    assert PINNED_ORACLE.hex() in "".join(Path("docs/sitl.md").read_text().split())
+
+
+@pytest.mark.parametrize(
+    ("data", "field"),
+    [
+        (PINNED_ORACLE[:9], "OracleFrame: 9 bytes"),
+        (b"SX" + PINNED_ORACLE[2:], "OracleFrame.magic"),
+        (PINNED_ORACLE[:2] + b"\x02" + PINNED_ORACLE[3:], "OracleFrame.version"),
+        (PINNED_ORACLE[:3] + b"\x01" + PINNED_ORACLE[4:], "OracleFrame.reserved"),
+        (PINNED_ORACLE[:-1], "OracleFrame: 45 bytes"),
+        (PINNED_ORACLE[:28] + b"\x00\x01" + PINNED_ORACLE[30:], "OracleFrame.node: 1 listed"),
+        (PINNED_ORACLE[:-8] + b"\x7f\xf8" + b"\x00" * 6, "OracleFrame.waypoint: node 2"),
+    ],
+)
+def test_bad_oracle_frames_name_the_field(data: bytes, field: str) -> None:
+    with pytest.raises(SyncError) as info:
+        OracleFrame.decode(data)
+    assert str(info.value).startswith(field)
+
+
+def test_ack_carries_the_waypoint_only_when_asked() -> None:
+    plain = Ack(4, 9, role=Role.TARGET)
+    with_wp = Ack(4, 9, role=Role.TARGET, waypoint=(3050.25, -12.5))
+    assert len(with_wp.encode()) == len(plain.encode()) + 16
+    assert with_wp.encode()[3] == plain.encode()[3] | 32  # flags bit 5
+    assert Ack.decode(with_wp.encode()) == with_wp
+    assert Ack.decode(plain.encode()).waypoint is None
+    nan = with_wp.encode()[:-16] + bytes.fromhex("7ff8000000000000") + b"\x00" * 8
+    with pytest.raises(SyncError, match=r"^Ack\.waypoint"):
+        Ack.decode(nan)
+    with pytest.raises(SyncError, match=r"^Ack\.flags: reserved"):
+        Ack.decode(plain.encode()[:3] + bytes([plain.encode()[3] | 64]) + plain.encode()[4:])
+
+
 @given(st.binary(max_size=200))
 def test_decoders_raise_only_sync_errors(data: bytes) -> None:
-    for decode in (Phase.decode, Ack.decode, Report.decode):
+    for decode in (Phase.decode, Ack.decode, Report.decode, OracleFrame.decode):
         with contextlib.suppress(SyncError):
             decode(data)
 

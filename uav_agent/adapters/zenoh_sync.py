@@ -28,12 +28,15 @@ import zenoh
 from uav_agent.adapters.zenoh_mesh import undeclare
 from uav_agent.sitl.protocol import (
     DEFAULT_PREFIX,
+    ORACLE_MAGIC,
     Ack,
+    OracleFrame,
     Phase,
     Report,
     SyncError,
     ack_key,
     monitor_key,
+    oracle_key,
     phase_key,
 )
 
@@ -89,16 +92,29 @@ class SyncClient:
         self.node_id = node_id
         self.counters: Counter[str] = Counter()
         self._session = session
-        # Both from the ground station's one session: the router keeps their order.
-        self._phases = _Inbox(session, phase_key(prefix), phase_key(prefix, node_id))
+        # All from the ground station's one session: the router keeps their order, so the
+        # oracle's view of a STEP phase is in before that phase.
+        self._phases = _Inbox(
+            session, phase_key(prefix), phase_key(prefix, node_id), oracle_key(prefix)
+        )
+        self.oracle: OracleFrame | None = None
+        """The latest oracle view heard (oracle connectivity rule only)."""
         self._ack = session.declare_publisher(ack_key(prefix, node_id), congestion_control=_BLOCK)
         self._monitor = session.declare_publisher(
             monitor_key(prefix, node_id), congestion_control=_BLOCK
         )
 
     def next_phase(self, timeout_s: float) -> Phase | None:
-        """The next well-formed phase command, or None after ``timeout_s`` wall seconds."""
-        return self._phases.next(timeout_s, Phase.decode, self.counters, "phases_bad")
+        """The next well-formed phase command, or None after ``timeout_s`` wall seconds; an
+        oracle view on the way is kept in :attr:`oracle`."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            got = self._phases.next(
+                max(0.0, deadline - time.monotonic()), _phase_or_oracle, self.counters, "phases_bad"
+            )
+            if not isinstance(got, OracleFrame):
+                return got
+            self.oracle = got
 
     def ack(self, ack: Ack) -> None:
         self._ack.put(ack.encode())
@@ -110,6 +126,12 @@ class SyncClient:
         self._phases.undeclare()
         undeclare(self._ack)
         undeclare(self._monitor)
+
+
+def _phase_or_oracle(data: bytes) -> Phase | OracleFrame:
+    if data[:2] == ORACLE_MAGIC:
+        return OracleFrame.decode(data)
+    return Phase.decode(data)
 
 
 class SyncServer:
@@ -133,6 +155,10 @@ class SyncServer:
             return
         for node in phase.nodes:
             self._session.put(phase_key(self._prefix, node), data, congestion_control=_BLOCK)
+
+    def publish_oracle(self, frame: OracleFrame) -> None:
+        """The oracle's global view, to every node, ahead of the STEP phase it is for."""
+        self._session.put(oracle_key(self._prefix), frame.encode(), congestion_control=_BLOCK)
 
     def recv_ack(self, timeout_s: float) -> Ack | None:
         """The next well-formed acknowledgement, or None after ``timeout_s`` wall seconds."""

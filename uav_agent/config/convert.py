@@ -191,7 +191,22 @@ def _optional_inner(hint: Any) -> Any:
     return None
 
 
+_REPLACED = {
+    "mobility.oracle_connectivity": "replaced by mobility.connectivity "
+    "(oracle, distributed or one-hop; true was oracle, false one-hop)",
+    "mobility.concov_attract_fraction": "replaced by mobility.concov_cohesion_on_fraction "
+    "(ConCov's cohesion now ramps from that fraction of R up to R)",
+    "routing.discovery_timeout_s": "replaced by RFC 3561's timing: routing."
+    "node_traversal_time_s and routing.net_diameter_hops (the wait after attempt k is "
+    "2 x node_traversal_time_s x net_diameter_hops x 2^k)",
+}
+"""Keys of earlier scenario versions, by path, and what took their place."""
+
+
 def _unknown_key(key: str, known: list[str], path: str, origin: Origin) -> ScenarioError:
+    replaced = _REPLACED.get(path)
+    if replaced is not None:
+        return ScenarioError(origin(path), path, replaced)
     close = difflib.get_close_matches(key, known, n=1)
     hint = f"did you mean {close[0]!r}?" if close else "known keys: " + ", ".join(known)
     return ScenarioError(origin(path), path, f"unknown key; {hint}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from enum import StrEnum
 
-__all__ = ["MobilityModel", "PheromoneMerge", "RoutingScheme", "TargetSet"]
+__all__ = ["BsConnectivity", "MobilityModel", "PheromoneMerge", "RoutingScheme", "TargetSet"]
 
 
 class RoutingScheme(StrEnum):
@@ -24,6 +24,18 @@ class MobilityModel(StrEnum):
     BS_CAP = "bs-cap"
     CONCOV = "concov"
     RANDOM_WAYPOINT = "random-waypoint"
+
+
+class BsConnectivity(StrEnum):
+    """How BS-CAP decides that a candidate waypoint keeps the UAV connected to the BS."""
+
+    ORACLE = "oracle"
+    """The BS-CAP authors' published rule on the global graph of every UAV's next waypoint
+    (ground truth; a simulation device, not deployable). The paper's numbers come from it."""
+    DISTRIBUTED = "distributed"
+    """From the UAV's own Hellos: planned hop counts over announced next waypoints."""
+    ONE_HOP = "one-hop"
+    """The earlier local rule: within R of the BS or of a routed neighbour's next waypoint."""
 
 
 class PheromoneMerge(StrEnum):

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated
 
-from uav_agent.config.enums import MobilityModel, PheromoneMerge, RoutingScheme
+from uav_agent.config.enums import BsConnectivity, MobilityModel, PheromoneMerge, RoutingScheme
 from uav_agent.config.params import Param
 
 __all__ = ["HelloConfig", "MobilityConfig", "RadioConfig", "RoutingConfig"]
@@ -134,36 +134,95 @@ class MobilityConfig:
             "unmasked best score.",
         ),
     ] = False
-    oracle_connectivity: Annotated[
-        bool,
+    connectivity: Annotated[
+        BsConnectivity,
         Param(
             "1",
-            "BS-connectivity from the global graph of all next waypoints (BS-CAP's code) instead "
-            "of local Hello knowledge; for comparison only.",
+            "BS-CAP's BS-connectivity rule: oracle = the published rule on the global graph of "
+            "every UAV's next waypoint (ground truth, a simulation device; the paper's numbers "
+            "come from it), distributed = planned hop counts from the UAV's own Hellos, "
+            "one-hop = the earlier local rule.",
         ),
-    ] = False
-    concov_omega: Annotated[
-        float,
-        Param("1", "ConCov: weight of the attraction; 1 - omega weighs the repulsion.", ge=0, le=1),
-    ] = 0.5
-    concov_attract_fraction: Annotated[
+    ] = BsConnectivity.DISTRIBUTED
+    planned_range_fraction: Annotated[
         float,
         Param(
             "1",
-            "ConCov: attract toward the lowest-hop neighbour when it is farther than this "
-            "fraction of R.",
+            "Distributed rule: a candidate counts as BS-connected within this fraction of R of a "
+            "counted planned point (its Hello-borne knowledge is up to a Hello old; < 1 keeps a "
+            "margin for what moved since). 0.92 came closest to the oracle (docs/bscap.md).",
             gt=0,
             le=1,
         ),
-    ] = 0.6
+    ] = 0.92
+    concov_omega: Annotated[
+        float,
+        Param(
+            "1",
+            "ConCov: weight of cohesion; 1 - omega weighs exploration + separation (paper: 0.5).",
+            ge=0,
+            le=1,
+        ),
+    ] = 0.5
+    concov_explore_directions: Annotated[
+        int,
+        Param("1", "ConCov: compass directions the exploration term compares.", ge=1),
+    ] = 16
+    concov_explore_ranges_m: Annotated[
+        tuple[float, ...],
+        Param(
+            "m",
+            "ConCov: distances along each direction at which the own pheromone map is read.",
+            gt=0,
+        ),
+    ] = (200.0, 400.0, 600.0)
+    concov_explore_persistence: Annotated[
+        float,
+        Param(
+            "1",
+            "ConCov: bonus x cos(direction - heading) added to a direction's novelty (in "
+            "[0, 1]), so a UAV holds its line over uniform ground.",
+            ge=0,
+        ),
+    ] = 0.2
+    concov_separation_m: Annotated[
+        float,
+        Param("m", "ConCov: sensing-overlap distance; neighbours closer than this repel.", gt=0),
+    ] = 400.0
+    concov_separation_gain: Annotated[
+        float,
+        Param("1", "ConCov: push of a neighbour at distance 0 (falls linearly to 0).", ge=0),
+    ] = 1.0
     concov_edge_range_m: Annotated[
-        float, Param("m", "ConCov: the map edges repel within this distance.", ge=0)
-    ] = 300.0
+        float, Param("m", "ConCov: the map edges repel within this distance.", gt=0)
+    ] = 200.0
     concov_edge_gain: Annotated[
-        float, Param("1", "ConCov: strength of the edge repulsion relative to a neighbour's.", ge=0)
+        float, Param("1", "ConCov: push of an edge at distance 0 (falls linearly to 0).", ge=0)
     ] = 2.0
+    concov_cohesion_on_fraction: Annotated[
+        float,
+        Param(
+            "1",
+            "ConCov: cohesion toward the lowest-hop neighbour starts when it is this fraction "
+            "of R away, rising linearly to concov_cohesion_gain at R.",
+            gt=0,
+            lt=1,
+        ),
+    ] = 0.8
+    concov_cohesion_llt_s: Annotated[
+        float,
+        Param(
+            "s",
+            "ConCov: cohesion also acts when that link's predicted lifetime is below this "
+            "(0: distance only).",
+            ge=0,
+        ),
+    ] = 5.0
+    concov_cohesion_gain: Annotated[
+        float, Param("1", "ConCov: cohesion at the range limit (or a link lifetime of 0).", ge=0)
+    ] = 1.0
     concov_lookahead_m: Annotated[
-        float, Param("m", "ConCov: the waypoint is this far along the computed heading.", gt=0)
+        float, Param("m", "ConCov: the waypoint is this far along the resultant force.", gt=0)
     ] = 200.0
 
 
@@ -203,6 +262,24 @@ class HelloConfig:
             ge=1,
         ),
     ] = 4
+    triggered_gap_s: Annotated[
+        float,
+        Param(
+            "s",
+            "A UAV whose next waypoint or planned hop count changed sends an extra (triggered) "
+            "Hello, at least this long after its previous Hello; 0 turns triggered Hellos off.",
+            ge=0,
+        ),
+    ] = 0.5
+    planned_seq_slack: Annotated[
+        int,
+        Param(
+            "1",
+            "BS-CAP's distributed rule: a neighbour's planned route counts only if it rests on a "
+            "BS sequence number at most this many behind the freshest known (0: the freshest).",
+            ge=0,
+        ),
+    ] = 0
 
     @property
     def neighbor_timeout_s(self) -> float:
@@ -247,13 +324,45 @@ class RoutingConfig:
             "s", "The BS answers every distinct RREQ copy arriving this long after the first.", ge=0
         ),
     ] = 0.1
-    discovery_timeout_s: Annotated[
+    node_traversal_time_s: Annotated[
         float,
-        Param("s", "Wait for a first RREP before a retry; doubles per retry (RFC 3561).", gt=0),
-    ] = 1.0
+        Param(
+            "s",
+            "RFC 3561 NODE_TRAVERSAL_TIME. The wait for an RREP after attempt k of a discovery "
+            "is NET_TRAVERSAL_TIME x 2^k, NET_TRAVERSAL_TIME = 2 x this x net_diameter_hops.",
+            gt=0,
+        ),
+    ] = 0.04
+    net_diameter_hops: Annotated[
+        int,
+        Param(
+            "hops",
+            "RFC 3561 NET_DIAMETER: the most hops an RREQ travels (RFC: 35; 15 spans the map "
+            "at 1 km range with detours).",
+            ge=1,
+        ),
+    ] = 15
     rreq_retries: Annotated[
         int, Param("1", "RREQ retries before a discovery is given up (RFC 3561: 2).", ge=0)
     ] = 2
+    discovery_holdoff_s: Annotated[
+        float,
+        Param(
+            "s",
+            "Wait after a discovery is given up before the next one (RFC 3561: none; a "
+            "continuous flow always has data to send).",
+            ge=0,
+        ),
+    ] = 0.0
+    rreq_distance_slack_m: Annotated[
+        float,
+        Param(
+            "m",
+            "Pipe: a UAV forwards an RREQ only if it is less than this much farther from the "
+            "BS than the node it heard it from (0: strictly closer).",
+            ge=0,
+        ),
+    ] = 250.0
     rreq_cache_s: Annotated[
         float, Param("s", "Lifetime of an (origin, RREQ id) entry for duplicate suppression.", gt=0)
     ] = 6.0
@@ -281,8 +390,8 @@ class RoutingConfig:
         float,
         Param(
             "%",
-            "En_th: under the Pipe schemes nodes at or below it neither forward RREQs nor stay on "
-            "routes (AODV and Relay, the baselines, have no energy rule).",
+            "En_th: under the Pipe schemes and Relay nodes at or below it neither forward RREQs "
+            "nor stay on routes (AODV, the baseline, has no energy rule).",
             ge=0,
             le=100,
         ),
@@ -291,6 +400,45 @@ class RoutingConfig:
         float,
         Param("1", "delta_e = factor * per-second drain in level flight (paper: twice).", ge=0),
     ] = 2.0
+    relay_radius_factor: Annotated[
+        float,
+        Param(
+            "1",
+            "Relay: a relay circles its own position at this x v^2 / (g tan max_bank), the "
+            "smallest radius the plane holds steadily ...",
+            gt=1,
+        ),
+    ] = 1.1
+    relay_min_radius_cells: Annotated[
+        float, Param("cells", "Relay: ... and at least this many cells.", ge=0)
+    ] = 0.5
+    relay_settle_lag_s: Annotated[
+        float,
+        Param(
+            "s",
+            "Relay: joining its circle from the centre, a plane gets max(r, 2 r_min) + this "
+            "much flight from it (fw_sim: up to 1.5 s at 15-40 m/s).",
+            ge=0,
+        ),
+    ] = 1.6
+    relay_link_margin_m: Annotated[
+        float,
+        Param(
+            "m",
+            "Relay: a route link must stay this much inside R while both ends loiter "
+            "(centre distance + both reaches <= R - margin).",
+            ge=0,
+        ),
+    ] = 50.0
+    relay_hold_s: Annotated[
+        float,
+        Param(
+            "s",
+            "Relay: a relay that carried none of its flow's data for this long leaves the role "
+            "(a RERR does not release it; a lost route neighbour or low energy does).",
+            gt=0,
+        ),
+    ] = 30.0
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -329,6 +477,15 @@ class RadioConfig:
             le=1,
         ),
     ] = 0.1
+    max_hold_s: Annotated[
+        float,
+        Param(
+            "s",
+            "Overload remedy: a packet queued at one node longer than this is dropped from "
+            "the head (fate queue), so EDF never serves only packets too old to arrive.",
+            gt=0,
+        ),
+    ] = 0.5
 
     @property
     def packet_bits(self) -> int:

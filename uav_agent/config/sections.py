@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Annotated
 
 from uav_agent.config.enums import TargetSet
@@ -20,6 +21,7 @@ __all__ = [
     "GRAVITY_MPS2",
     "EnergyConfig",
     "FailuresConfig",
+    "MetricsWindow",
     "RunConfig",
     "SwarmConfig",
     "TargetsConfig",
@@ -175,6 +177,18 @@ class FailuresConfig:
     window_end_s: Annotated[float, Param("s", "End of the failure-time window.", ge=0)] = 3000.0
 
 
+class MetricsWindow(StrEnum):
+    """Which interval the swarm metrics (coverage, fairness, connectivity) cover."""
+
+    FIXED = "fixed"
+    """``[metrics_start_s, metrics_end_s)``: the paper's 1000-3000 s."""
+    AFTER_TARGETS = "after-targets"
+    """The ``metrics_end_s - metrics_start_s`` seconds (2000 s) from the instant the last
+    target is found, cut at the end of the run: the paper's "2000 s after the targets are
+    found". A target never found leaves no window (the swarm metrics are null); a scenario
+    without targets uses the fixed window."""
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class RunConfig:
     """Simulated duration, the metrics window, the physics step and the random seed."""
@@ -187,6 +201,17 @@ class RunConfig:
     metrics_end_s: Annotated[
         float, Param("s", "End of the metrics window; at most duration_s.", gt=0)
     ] = 3000.0
+    metrics_window: Annotated[
+        MetricsWindow,
+        Param(
+            "1",
+            "Window of the swarm metrics (Cv, F, Vf, degree, BS-connected, components): "
+            "fixed = [metrics_start_s, metrics_end_s); after-targets = the "
+            "metrics_end_s - metrics_start_s seconds from when the last target is found, cut "
+            "at the run's end (a target never found: no window, those metrics null; no "
+            "targets: fixed). Routing metrics always use the fixed window.",
+        ),
+    ] = MetricsWindow.FIXED
     physics_dt_s: Annotated[
         float,
         Param(

@@ -20,12 +20,14 @@ from uav_agent.core.io import Command, GoTo, Loiter, Telemetry
 from uav_agent.core.mesh_node import MeshNode
 from uav_agent.core.params import AgentParams
 from uav_agent.mesh.hello import Hello, patch_from_array
+from uav_agent.mesh.neighbours import NO_PLANNED_ROUTE, PlannedRoute
 from uav_agent.mobility.grid import Cell, Vec2
 from uav_agent.mobility.mask import MaskOrientation, combine_masks
 from uav_agent.mobility.pheromone import BoolGrid
 from uav_agent.mobility.records import OracleView, OwnState, Reason
 from uav_agent.mobility.registry import MobilityModel, create_mobility_model
 from uav_agent.routing.base import OwnState as RoutingOwnState
+from uav_agent.routing.relay import RelayRouting
 
 
 class Role(StrEnum):
@@ -34,7 +36,7 @@ class Role(StrEnum):
     TARGET = "target"
     """Circling a target it found, for the rest of the run."""
     RELAY = "relay"
-    """Relay scheme: loitering at its cell's centre while a route uses it."""
+    """Relay scheme: circling its own point while it holds a relay role."""
     HOME = "home"
     """Below En_th with ``return_to_bs``: circling the BS."""
 
@@ -44,6 +46,8 @@ class UavAgent(MeshNode):
 
     def __init__(self, node_id: int, params: AgentParams, rng: np.random.Generator) -> None:
         super().__init__(node_id, params, rng, is_bs=False, who=f"node {node_id}")
+        if isinstance(self.routing, RelayRouting):
+            self.routing.relay = params.relay  # the scenario's (the registry builds defaults)
         self.model: MobilityModel = create_mobility_model(
             params.mobility_model, params.mobility_params
         )
@@ -59,6 +63,10 @@ class UavAgent(MeshNode):
         self._commands: list[Command] = []
         self._mask_key: tuple[tuple[Cell, MaskOrientation], ...] = ()
         self._mask_grid: BoolGrid | None = None
+        # What the last Hello announced of the plan: next-waypoint cell and planned route.
+        self._announced: tuple[Cell | None, PlannedRoute] | None = None
+        # The last motion command handed to the adapter (its loiter circle is announced).
+        self._motion: Command | None = None
 
     # --- inputs -----------------------------------------------------------------------------
 
@@ -74,6 +82,16 @@ class UavAgent(MeshNode):
             # Entering a cell scans it: the repel pheromone there is set to 1.
             self.cell = cell
             self.pheromone.deposit(cell)
+
+    def on_frame(self, now: float, data: bytes, sender: int | None = None) -> None:
+        super().on_frame(now, data, sender)
+        # A relay role taken on this frame (Relay's RREP): circle at once, not at the next
+        # control tick; the link test assumed the plane circles from where it forwarded the
+        # RREQ, and every second of straight flight first adds about v / 2 to its reach.
+        if self.role is Role.SEARCH and self.routing.relay_point(now) is not None:
+            tel = self.telemetry
+            if tel is not None:
+                self._roles(now, tel)
 
     def on_target_seen(self, now: float, target_id: int, cell: Cell) -> None:
         """The UAV's sensor sees a target in ``cell`` (the cell the UAV is scanning).
@@ -98,7 +116,10 @@ class UavAgent(MeshNode):
         tel = self.telemetry
         if tel is None:
             return None
-        return RoutingOwnState(tel.position, tel.velocity, _energy_pct(tel))
+        loiter = self.loiter_circle()  # link lifetimes to a loitering node follow its circle
+        if loiter is None:
+            return RoutingOwnState(tel.position, tel.velocity, _energy_pct(tel))
+        return RoutingOwnState(tel.position, tel.velocity, _energy_pct(tel), *loiter)
 
     # --- timers -----------------------------------------------------------------------------
 
@@ -110,6 +131,9 @@ class UavAgent(MeshNode):
         if now + 1e-9 >= self._next_control:
             self._control(now)
             self._next_control = now + self.params.control_period_s
+            if self._plan(now) != self._announced:
+                # Others score their candidates on this node's plan: tell them now.
+                self._trigger_hello(now)
 
     def _own_cell(self) -> Cell | None:
         return self.cell
@@ -157,7 +181,14 @@ class UavAgent(MeshNode):
             if self.role is not Role.RELAY or self.waypoint != point:
                 self.role = Role.RELAY
                 self.waypoint = point
-                self._commands.append(Loiter(point, p.loiter_radius_m, p.altitude_m))
+                # Relay: the scheme's circle (own position, smallest steady radius).
+                circle = (
+                    self.routing.relay_circle(now)
+                    if isinstance(self.routing, RelayRouting)
+                    else None
+                )
+                radius = p.loiter_radius_m if circle is None else circle[1]
+                self._commands.append(Loiter(point, radius, p.altitude_m))
             return True
         if self.role is Role.RELAY:
             # Released: back to covering from where it is.
@@ -190,17 +221,50 @@ class UavAgent(MeshNode):
 
     # --- Hello ------------------------------------------------------------------------------
 
+    def _announced_cell(self) -> Cell | None:
+        """The next-waypoint cell the Hello announces (a target UAV: its target's cell)."""
+        if self.role is Role.TARGET:
+            return self.target_cell
+        grid = self.params.grid
+        if self.waypoint is not None and grid.in_map(*self.waypoint):
+            return grid.cell_of(*self.waypoint)
+        return None
+
+    def _plan(self, now: float) -> tuple[Cell | None, PlannedRoute]:
+        """The next-waypoint cell and planned route this node would announce now.
+
+        The planned route is measured from the announced cell's centre (what receivers see
+        of the plan), else from the current position."""
+        cell = self._announced_cell()
+        tel = self.telemetry
+        if cell is not None:
+            point = self.params.grid.cell_centre(*cell)
+        elif tel is not None:
+            point = tel.position
+        else:
+            return (None, NO_PLANNED_ROUTE)
+        route = self.neighbours.planned_route(
+            now, point, self.params.grid, self.params.radio_range_m
+        )
+        return (cell, route)
+
+    def loiter_circle(self) -> tuple[Vec2, float] | None:
+        """The circle this UAV was last commanded to loiter on, or None (flying to points)."""
+        motion = self._commands[-1] if self._commands else self._motion
+        if isinstance(motion, Loiter):
+            return (motion.centre, motion.radius_m)
+        return None
+
     def _make_hello(self, now: float) -> Hello | None:
         if self.telemetry is None:
             return None
         grid = self.params.grid
         tel = self.telemetry
         centre = grid.clamp_cell(*grid.cell_of(*tel.position))
-        wp_cell: Cell | None = None
-        if self.role is Role.TARGET:
-            wp_cell = self.target_cell
-        elif self.waypoint is not None and grid.in_map(*self.waypoint):
-            wp_cell = grid.cell_of(*self.waypoint)
+        plan = self._plan(now)
+        self._announced = plan
+        wp_cell, planned = plan
+        loiter = self.loiter_circle()
         # Positional, in Hello's field order (one per Hello sent; keywords cost more).
         return Hello(
             self.node_id,
@@ -217,12 +281,20 @@ class UavAgent(MeshNode):
             tuple(self.routing.neighbour_list(now)),
             self.role is Role.TARGET,
             self.neighbours.bs_seq(now),
+            planned.hop_count,
+            planned.parent,
+            planned.seq,
+            None if loiter is None else loiter[0],
+            0.0 if loiter is None else loiter[1],
+            self.neighbours.planned_neighbours(now),
         )
 
     # --- outputs ----------------------------------------------------------------------------
 
     def commands(self) -> list[Command]:
         out, self._commands = self._commands, []
+        if out:
+            self._motion = out[-1]
         return out
 
 

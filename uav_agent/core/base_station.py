@@ -47,4 +47,6 @@ class BaseStation(MeshNode):
             il=self.routing.interfering_links(now),
             neighbours=tuple(self.routing.neighbour_list(now)),
             bs_seq=self.bs_seq,
+            planned_hop_count=0,  # the BS plans to stay where it is: the root of every plan
+            planned_seq=self.bs_seq,
         )

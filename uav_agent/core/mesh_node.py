@@ -15,6 +15,7 @@ to the next hop (``data_receive``) and tells the sender whether the next hop ack
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 
 import numpy as np
@@ -58,6 +59,9 @@ class MeshNode:
         self._next_pheromone = start + params.pheromone_period_s
         # A random first Hello spreads the swarm's Hellos over the period.
         self._next_hello = start + float(rng.uniform(0.0, params.neighbours.hello_period_s))
+        # A triggered Hello (between periodic ones) is due at this time; inf: none pending.
+        self._triggered_hello = math.inf
+        self._last_hello_at = -math.inf
         self._frames: list[Frame] = []
         self._records: list[Record] = []
         self._source = False
@@ -156,7 +160,12 @@ class MeshNode:
         # No wake-up for a neighbour's expiry: every query of the table is made at ``now``
         # and skips expired entries, so dropping them at the next wake-up (at most a
         # pheromone period later) changes nothing but saves a third of all wake-ups.
-        return min(self._next_pheromone, self._next_hello, self.routing.get_timer())
+        return min(
+            self._next_pheromone,
+            self._next_hello,
+            self._triggered_hello,
+            self.routing.get_timer(),
+        )
 
     def get_timer(self) -> float:
         return self._mesh_deadline()
@@ -170,14 +179,30 @@ class MeshNode:
         self.neighbours.handle_timer(now)
         if now + 1e-9 >= self.routing.get_timer():
             self.routing.handle_timer(now)
-        if now + 1e-9 >= self._next_hello:
+        periodic = now + 1e-9 >= self._next_hello
+        if periodic or now + 1e-9 >= self._triggered_hello:
             hello = self._make_hello(now)
             if hello is not None:
                 self._frames.append(Frame(hello.encode()))
                 self.counters["hellos_out"] += 1
-                if p.whole_map_merge:
+                if not periodic:
+                    self.counters["hellos_triggered"] += 1
+                self._last_hello_at = now
+                # The map share rides with the periodic Hello only: it is large, and the
+                # triggered Hello is there for the plan, not the pheromone.
+                if periodic and p.whole_map_merge:
                     self._frames.append(Frame(map_share(self.node_id, now, self.pheromone)))
-            self._next_hello = now + hello_interval(self.rng, p.neighbours)
+            self._triggered_hello = math.inf
+            if periodic:
+                self._next_hello = now + hello_interval(self.rng, p.neighbours)
+
+    def _trigger_hello(self, now: float) -> None:
+        """Ask for a Hello between periodic ones, no sooner than ``triggered_gap_s`` after
+        the previous Hello (rate limit); a pending one stands."""
+        gap = self.params.neighbours.triggered_gap_s
+        if gap <= 0 or self._triggered_hello < math.inf:
+            return
+        self._triggered_hello = max(now, self._last_hello_at + gap)
 
     def handle_timer(self, now: float) -> None:
         self._mesh_timers(now)

@@ -15,6 +15,7 @@ from uav_agent.mobility.random_waypoint import RandomWaypointParams
 from uav_agent.radio.layer import RadioParams
 from uav_agent.routing.base import RoutingParams
 from uav_agent.routing.metrics import PipeCostParams
+from uav_agent.routing.relay import RelayParams
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,6 +55,8 @@ class AgentParams:
     energy_threshold_pct: float = 20.0
     """En_th: below it a UAV leaves routes (and with ``return_to_bs`` flies home)."""
     return_to_bs_below_threshold: bool = False
+    relay: RelayParams = field(default_factory=RelayParams)
+    """The Relay scheme's circle and role parameters (handed to the UAV's RelayRouting)."""
 
 
 def agent_params_from_scenario(s: Scenario) -> AgentParams:
@@ -84,7 +87,8 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
             evaporation=m.evaporation,
             diffusion=m.diffusion,
             whole_map_merge=m.merge is PheromoneMerge.WHOLE_MAP,
-            oracle_connectivity=m.oracle_connectivity,
+            connectivity=m.connectivity,
+            planned_range_fraction=m.planned_range_fraction,
             return_to_bs_without_route=m.return_to_bs_without_route,
             **avoidance,
         )
@@ -92,9 +96,16 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
         params = ConcovParams(
             radio_range_m=s.world.radio_range_m,
             omega=m.concov_omega,
-            attract_fraction=m.concov_attract_fraction,
+            explore_directions=m.concov_explore_directions,
+            explore_ranges_m=tuple(m.concov_explore_ranges_m),
+            explore_persistence=m.concov_explore_persistence,
+            separation_m=m.concov_separation_m,
+            separation_gain=m.concov_separation_gain,
             edge_range_m=m.concov_edge_range_m,
             edge_gain=m.concov_edge_gain,
+            cohesion_on_fraction=m.concov_cohesion_on_fraction,
+            cohesion_llt_s=m.concov_cohesion_llt_s,
+            cohesion_gain=m.concov_cohesion_gain,
             lookahead_m=m.concov_lookahead_m,
             **avoidance,
         )
@@ -126,8 +137,11 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
         notify_period_s=r.notify_period_s,
         rrep_window_s=r.rrep_window_s,
         bs_answer_window_s=r.bs_answer_window_s,
-        discovery_timeout_s=r.discovery_timeout_s,
+        node_traversal_time_s=r.node_traversal_time_s,
+        net_diameter_hops=r.net_diameter_hops,
         rreq_retries=r.rreq_retries,
+        discovery_holdoff_s=r.discovery_holdoff_s,
+        rreq_distance_slack_m=r.rreq_distance_slack_m,
         rreq_cache_s=r.rreq_cache_s,
         tc_threshold=r.tc_threshold,
         mask_range_factor=r.mask_range_factor,
@@ -144,6 +158,7 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
         min_control_slots=radio.min_control_slots,
         mac_retry_limit=radio.mac_retry_limit,
         mac_frame_s=radio.mac_frame_s,
+        max_hold_s=radio.max_hold_s,
         active_link_window_s=h.period_s,
     )
     return AgentParams(
@@ -164,6 +179,8 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
             max_hop_count=h.max_hop_count,
             expiry_grace_s=h.expiry_grace_s,
             route_timeout_periods=h.route_timeout_periods,
+            triggered_gap_s=h.triggered_gap_s,
+            planned_seq_slack=h.planned_seq_slack,
         ),
         loiter_radius_m=s.swarm.loiter_radius_m,
         control_period_s=m.control_period_s,
@@ -174,4 +191,13 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
         mask_half_cells=s.mask_half_cells,
         energy_threshold_pct=r.en_th_pct,
         return_to_bs_below_threshold=s.energy.return_to_bs,
+        relay=RelayParams(
+            max_bank_deg=s.swarm.max_bank_deg,
+            radius_factor=r.relay_radius_factor,
+            min_radius_cells=r.relay_min_radius_cells,
+            settle_lag_s=r.relay_settle_lag_s,
+            link_margin_m=r.relay_link_margin_m,
+            source_radius_m=s.swarm.loiter_radius_m,
+            hold_s=r.relay_hold_s,
+        ),
     )

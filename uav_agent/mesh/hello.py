@@ -1,6 +1,6 @@
 """The Hello message: what every UAV and the BS broadcasts every Hello period.
 
-Wire layout (version 1), after the common 5-byte header (see
+Wire layout (version 2), after the common 5-byte header (see
 :mod:`uav_agent.mesh.packet_types`); offsets are into the body, all fields big-endian::
 
     off size field                 encoding
@@ -22,11 +22,33 @@ Wire layout (version 1), after the common 5-byte header (see
                                    cell), bits 3-7 zero
      46    2 mask centre cell      u8 ix, u8 iy; (255, 255) iff no mask
      48    4 BS sequence number    u32, freshest BS Hello number known; 0 = none
-     52    1 neighbour count n     u8
-     53   8n neighbour entries     each: u16 id, u16 LLT (0.1 s), u16 En (0.01 %),
+     52    1 planned hop count     u8, 255 = none (version 2; see below)
+     53    2 planned parent        u16 node id, 0xffff = none
+     55    4 planned BS sequence   u32, the BS number the planned hop count rests on
+     59    2 loiter radius         u16, decimetres; 0 = not loitering (version 2)
+     61    4 loiter centre east    i32, centimetres; 0 unless loitering
+     65    4 loiter centre north   i32, centimetres; 0 unless loitering
+     69    1 planned count m       u8 (version 2)
+     70    1 neighbour count n     u8
+     71   8n neighbour entries     each: u16 id, u16 LLT (0.1 s), u16 En (0.01 %),
                                    u8 IL, u8 flags (bit 0 link active, bits 1-7 zero)
+ 71+8n   6m planned neighbours   each: u16 id, u8 ix, u8 iy (its next-waypoint cell),
+                                   u16 its planned parent (version 2)
 
-    body = 53 + 8 n bytes; packet = 58 + 8 n bytes.
+    body = 71 + 8 n + 6 m bytes; packet = 76 + 8 n + 6 m bytes.
+
+Version 2 added the planned route and the loiter circle. The *planned hop count* is the
+hop count to the BS over the graph of announced next waypoints (BS = 0; see
+:mod:`uav_agent.mesh.planned_route`): the distributed BS-connectivity rule of BS-CAP reads
+it. Its *parent* is the neighbour it rests on (none for the BS and without a planned
+route), so that a receiver does not count a route that runs back through itself; the
+*planned BS sequence* dates it as ``bs_seq`` dates the hop count. The planned fields are
+canonical: no planned route = (255, 0xffff, 0); the BS = (0, 0xffff, its number); any
+other planned route names a parent. A loitering node (a target UAV, a relay) announces the
+circle it flies, so that link lifetimes to it are predicted along the circle. The
+*planned neighbours* are the UAVs whose planned route counts for the sender, with their
+next-waypoint cells and planned parents: two hops of the planned graph, so that a receiver
+can tell a candidate waypoint near a node it does not hear itself is still BS-connected.
 
 The BS numbers its Hellos 1, 2, 3, ...; every other node announces the highest number it
 has heard (DSDV-style destination sequence numbers, which let a receiver tell a live route
@@ -78,7 +100,10 @@ CELL_NONE = 255
 """Wire value of both cell bytes when there is no cell."""
 PATCH_CELLS = 25
 PATCH_BYTES = 19  # ceil(25 * 6 / 8)
-FIXED_BODY_SIZE = 53
+FIXED_BODY_SIZE = 71
+PLANNED_ENTRY_SIZE = 6
+PARENT_NONE = 0xFFFF
+"""Wire value of "no planned parent"."""
 NEIGHBOUR_ENTRY_SIZE = 8
 
 _FLAG_MASK = 0x01
@@ -89,11 +114,13 @@ _NAME = "Hello"
 
 # Fast paths (see the module docstring): the fast path returns only what the checked path
 # would, and returns None (or raises, for encode) whenever it has any doubt.
-_FIXED_FORMAT = ">BBBH" + "HIiihhBBBB19sBHBBBBIB"  # header, then body offsets 0..52
+_FIXED_FORMAT = ">BBBH" + "HIiihhBBBB19sBHBBBBI" + "BHIHiiBB"  # header, body offsets 0..70
 _ENTRY_FORMAT = "HHHBB"
 _FIXED_PACKET = struct.Struct(_FIXED_FORMAT)
+_PLANNED_FORMAT = "HBBH"
 _ENTRY = struct.Struct(">" + _ENTRY_FORMAT)
-_PACKETS: dict[int, struct.Struct] = {}  # whole-packet layout by neighbour count
+_PLANNED = struct.Struct(">" + _PLANNED_FORMAT)
+_PACKETS: dict[tuple[int, int], struct.Struct] = {}  # whole-packet layout by entry counts
 _HELLO_TYPE = int(PacketType.HELLO)
 _FLAGS_KNOWN = _FLAG_MASK | _FLAG_MASK_NORTH_SOUTH | _FLAG_TARGET
 _isfinite = math.isfinite
@@ -158,6 +185,22 @@ class NeighbourEntry:
 
 @fast_frozen_init
 @dataclass(frozen=True, slots=True)
+class PlannedEntry:
+    """A planned neighbour of the sender: a UAV whose planned route counts for it.
+
+    Attributes:
+        node_id: that UAV.
+        cell: its announced next-waypoint cell.
+        parent: its planned parent (whom its planned route rests on).
+    """
+
+    node_id: int
+    cell: Cell
+    parent: int
+
+
+@fast_frozen_init
+@dataclass(frozen=True, slots=True)
 class Hello:
     """A Hello. Values are SI; encoding quantises them (see the module docstring).
 
@@ -178,6 +221,13 @@ class Hello:
             ``next_waypoint_cell`` (so that others leave that target to it).
         bs_seq: the freshest BS sequence number the sender knows (the BS: the number of
             this Hello, counting from 1), or 0 when it knows none; 0..2**32 - 1.
+        planned_hop_count: hops to the BS over announced next waypoints (BS = 0), or None.
+        planned_parent: the neighbour the planned hop count rests on (None for the BS and
+            without a planned route).
+        planned_seq: the BS sequence number the planned hop count rests on (0 without one).
+        loiter_centre: the centre of the circle the sender loiters on, or None.
+        loiter_radius_m: that circle's radius, metres (0 when not loitering; 0.1 m steps).
+        planned_neighbours: the UAVs whose planned route counts for the sender (0..255).
     """
 
     node_id: int
@@ -194,16 +244,28 @@ class Hello:
     neighbours: tuple[NeighbourEntry, ...] = ()
     monitoring_target: bool = False
     bs_seq: int = 0
+    planned_hop_count: int | None = None
+    planned_parent: int | None = None
+    planned_seq: int = 0
+    loiter_centre: Vec2 | None = None
+    loiter_radius_m: float = 0.0
+    planned_neighbours: tuple[PlannedEntry, ...] = ()
 
     @staticmethod
-    def size_for(n_neighbours: int) -> int:
-        """Encoded size in bytes (header included) with ``n_neighbours`` entries."""
-        return HEADER_SIZE + FIXED_BODY_SIZE + NEIGHBOUR_ENTRY_SIZE * n_neighbours
+    def size_for(n_neighbours: int, n_planned: int = 0) -> int:
+        """Encoded size in bytes (header included) with ``n_neighbours`` neighbour entries
+        and ``n_planned`` planned neighbours."""
+        return (
+            HEADER_SIZE
+            + FIXED_BODY_SIZE
+            + NEIGHBOUR_ENTRY_SIZE * n_neighbours
+            + PLANNED_ENTRY_SIZE * n_planned
+        )
 
     @property
     def encoded_size(self) -> int:
         """Encoded size in bytes, header included."""
-        return self.size_for(len(self.neighbours))
+        return self.size_for(len(self.neighbours), len(self.planned_neighbours))
 
     def patch_array(self) -> NDArray[np.uint8]:
         """The patch as a 5 x 5 array of codes indexed ``[dy + 2, dx + 2]`` (a new array)."""
@@ -295,15 +357,23 @@ class Hello:
         patch = _pack_codes(self.patch)
         if patch is None:
             return None
+        planned = _planned_fields(self.planned_hop_count, self.planned_parent, self.planned_seq)
+        if planned is None:
+            return None
+        loiter = _loiter_fields(self.loiter_centre, self.loiter_radius_m)
+        if loiter is None:
+            return None
         neighbours = self.neighbours
         count = len(neighbours)
-        if count > 0xFF:
+        planned_nbs = self.planned_neighbours
+        n_planned = len(planned_nbs)
+        if count > 0xFF or n_planned > 0xFF:
             return None
         fields = [
             MAGIC,
             WIRE_VERSION,
             _HELLO_TYPE,
-            FIXED_BODY_SIZE + NEIGHBOUR_ENTRY_SIZE * count,
+            FIXED_BODY_SIZE + NEIGHBOUR_ENTRY_SIZE * count + PLANNED_ENTRY_SIZE * n_planned,
             self.node_id,
             round(send_time),
             round(pos_e),
@@ -322,6 +392,9 @@ class Hello:
             m_x,
             m_y,
             self.bs_seq,
+            *planned,
+            *loiter,
+            n_planned,
             count,
         ]
         for nb in neighbours:
@@ -341,9 +414,17 @@ class Hello:
                 nb.il,
                 _FLAG_LINK_ACTIVE if nb.link_active else 0,
             )
-        layout = _PACKETS.get(count)
+        for entry in planned_nbs:
+            e_x, e_y = entry.cell
+            if not (0 <= e_x < CELL_NONE and 0 <= e_y < CELL_NONE) or entry.parent == PARENT_NONE:
+                return None
+            fields += (entry.node_id, e_x, e_y, entry.parent)
+        key = (count, n_planned)
+        layout = _PACKETS.get(key)
         if layout is None:
-            layout = _PACKETS[count] = struct.Struct(_FIXED_FORMAT + _ENTRY_FORMAT * count)
+            layout = _PACKETS[key] = struct.Struct(
+                _FIXED_FORMAT + _ENTRY_FORMAT * count + _PLANNED_FORMAT * n_planned
+            )
         return layout.pack(*fields)
 
     def _encode_checked(self) -> bytes:
@@ -376,6 +457,9 @@ class Hello:
         w.u8(flags, "flags")
         _write_cell(w, None if self.mask is None else self.mask.centre_cell, "mask_cell")
         w.u32(self.bs_seq, "bs_seq")
+        _write_planned(w, self.planned_hop_count, self.planned_parent, self.planned_seq)
+        _write_loiter(w, self.loiter_centre, self.loiter_radius_m)
+        w.u8(len(self.planned_neighbours), "planned_count")
         w.u8(len(self.neighbours), "neighbour_count")
         for k, nb in enumerate(self.neighbours):
             f = f"neighbours[{k}]"
@@ -384,6 +468,13 @@ class Hello:
             _write_energy(w, nb.energy_pct, f"{f}.energy")
             w.u8(nb.il, f"{f}.il")
             w.u8(_FLAG_LINK_ACTIVE if nb.link_active else 0, f"{f}.flags")
+        for k, entry in enumerate(self.planned_neighbours):
+            f = f"planned_neighbours[{k}]"
+            w.u16(entry.node_id, f"{f}.node_id")
+            _write_cell(w, entry.cell, f"{f}.cell")
+            if entry.parent == PARENT_NONE:
+                raise WireFormatError(f"{_NAME}.{f}.parent: a planned neighbour names a parent")
+            w.u16(entry.parent, f"{f}.parent")
         return frame(PacketType.HELLO, w.getvalue())
 
     @classmethod
@@ -425,6 +516,13 @@ class Hello:
             m_x,
             m_y,
             bs_seq,
+            p_hop,
+            p_parent,
+            p_seq,
+            l_radius,
+            l_e,
+            l_n,
+            n_planned,
             count,
         ) = _FIXED_PACKET.unpack_from(data)
         if (
@@ -432,11 +530,14 @@ class Hello:
             or version != WIRE_VERSION
             or packet_type != _HELLO_TYPE
             or body_length != size - HEADER_SIZE
-            or body_length != FIXED_BODY_SIZE + NEIGHBOUR_ENTRY_SIZE * count
+            or body_length
+            != FIXED_BODY_SIZE + NEIGHBOUR_ENTRY_SIZE * count + PLANNED_ENTRY_SIZE * n_planned
             or energy > 10000
             or flags & ~_FLAGS_KNOWN
             or c_x == CELL_NONE
             or c_y == CELL_NONE
+            or not _planned_ok(p_hop, p_parent, p_seq)
+            or (l_radius == 0 and (l_e != 0 or l_n != 0))
         ):
             return None
         next_wp: Cell | None = None
@@ -460,15 +561,22 @@ class Hello:
         if patch is None:
             return None
         entries = []
+        planned_start = HEADER_SIZE + FIXED_BODY_SIZE + NEIGHBOUR_ENTRY_SIZE * count
         if count:
             for nb_id, llt, nb_energy, nb_il, nb_flags in _ENTRY.iter_unpack(
-                data[HEADER_SIZE + FIXED_BODY_SIZE :]
+                data[HEADER_SIZE + FIXED_BODY_SIZE : planned_start]
             ):
                 if nb_energy > 10000 or nb_flags & ~_FLAG_LINK_ACTIVE:
                     return None
                 entries.append(
                     NeighbourEntry(nb_id, llt / 10.0, nb_energy / 100.0, nb_il, nb_flags == 1)
                 )
+        planned_entries = []
+        if n_planned:
+            for e_id, e_x, e_y, e_parent in _PLANNED.iter_unpack(data[planned_start:]):
+                if e_x == CELL_NONE or e_y == CELL_NONE or e_parent == PARENT_NONE:
+                    return None
+                planned_entries.append(PlannedEntry(e_id, (e_x, e_y), e_parent))
         # Positional, in field order (one Hello per packet heard; keywords cost more).
         return cls(
             node_id,
@@ -485,6 +593,12 @@ class Hello:
             tuple(entries),
             (flags & _FLAG_TARGET) != 0,
             bs_seq,
+            None if p_hop == HOP_INFINITE else p_hop,
+            None if p_parent == PARENT_NONE else p_parent,
+            p_seq,
+            None if l_radius == 0 else (l_e / 100.0, l_n / 100.0),
+            l_radius / 10.0,
+            tuple(planned_entries),
         )
 
     @classmethod
@@ -522,6 +636,19 @@ class Hello:
         elif mask_cell is not None or flags & _FLAG_MASK_NORTH_SOUTH:
             raise r.error("mask_cell", "mask fields set without the mask flag")
         bs_seq = r.u32("bs_seq")
+        p_hop = r.u8("planned_hop_count")
+        p_parent = r.u16("planned_parent")
+        p_seq = r.u32("planned_seq")
+        if not _planned_ok(p_hop, p_parent, p_seq):
+            raise r.error(
+                "planned_parent",
+                f"hop {p_hop}, parent {p_parent}, seq {p_seq} is not a canonical planned route",
+            )
+        l_radius = r.u16("loiter_radius")
+        l_e, l_n = r.i32("loiter_centre_e"), r.i32("loiter_centre_n")
+        if l_radius == 0 and (l_e != 0 or l_n != 0):
+            raise r.error("loiter_centre", "a centre without a loiter radius")
+        n_planned = r.u8("planned_count")
         count = r.u8("neighbour_count")
         entries = []
         for k in range(count):
@@ -536,6 +663,17 @@ class Hello:
             entries.append(
                 NeighbourEntry(nb_id, llt, nb_energy, nb_il, bool(nb_flags & _FLAG_LINK_ACTIVE))
             )
+        planned_entries = []
+        for k in range(n_planned):
+            f = f"planned_neighbours[{k}]"
+            e_id = r.u16(f"{f}.node_id")
+            cell = _read_cell(r, f"{f}.cell")
+            if cell is None:
+                raise r.error(f"{f}.cell", "must be a cell, not none")
+            e_parent = r.u16(f"{f}.parent")
+            if e_parent == PARENT_NONE:
+                raise r.error(f"{f}.parent", "a planned neighbour names a parent")
+            planned_entries.append(PlannedEntry(e_id, cell, e_parent))
         r.done()
         return cls(
             node_id=node_id,
@@ -552,6 +690,12 @@ class Hello:
             neighbours=tuple(entries),
             monitoring_target=bool(flags & _FLAG_TARGET),
             bs_seq=bs_seq,
+            planned_hop_count=None if p_hop == HOP_INFINITE else p_hop,
+            planned_parent=None if p_parent == PARENT_NONE else p_parent,
+            planned_seq=p_seq,
+            loiter_centre=None if l_radius == 0 else (l_e / 100.0, l_n / 100.0),
+            loiter_radius_m=l_radius / 10.0,
+            planned_neighbours=tuple(planned_entries),
         )
 
 
@@ -670,3 +814,76 @@ def _read_energy(r: Reader, field: str) -> float:
     if v > 10000:
         raise r.error(field, f"{v / 100.0} % out of range 0..100")
     return v / 100.0
+
+
+def _planned_ok(hop: int, parent: int, seq: int) -> bool:
+    """Whether wire values of the planned route are canonical (see the module docstring)."""
+    if hop == HOP_INFINITE:
+        return parent == PARENT_NONE and seq == 0
+    if hop == 0:
+        return parent == PARENT_NONE
+    return parent != PARENT_NONE
+
+
+def _planned_fields(hop: int | None, parent: int | None, seq: int) -> tuple[int, int, int] | None:
+    """Wire values of the planned route, or None if they are not canonical or do not fit."""
+    h = HOP_INFINITE if hop is None else hop
+    p = PARENT_NONE if parent is None else parent
+    if type(h) is not int or type(p) is not int or type(seq) is not int:
+        return None
+    if not (0 <= h <= HOP_INFINITE and 0 <= p <= PARENT_NONE and 0 <= seq <= 0xFFFFFFFF):
+        return None
+    if (hop is not None and h == HOP_INFINITE) or (parent is not None and p == PARENT_NONE):
+        return None  # 255 and 0xffff are the wire's "none", not values
+    return (h, p, seq) if _planned_ok(h, p, seq) else None
+
+
+def _loiter_fields(centre: Vec2 | None, radius_m: float) -> tuple[int, int, int] | None:
+    """Wire values of the loiter circle, or None if they do not fit (or are not canonical)."""
+    if centre is None:
+        return (0, 0, 0) if radius_m == 0 else None
+    if type(radius_m) not in _PLAIN_NUMBERS:
+        return None
+    e, n = centre
+    if type(e) not in _PLAIN_NUMBERS or type(n) not in _PLAIN_NUMBERS:
+        return None
+    r, ce, cn = radius_m * 10.0, e * 100.0, n * 100.0
+    if not _isfinite(r + ce + cn):
+        return None
+    r_q, e_q, n_q = round(r), round(ce), round(cn)
+    if not (1 <= r_q <= 0xFFFF and -(2**31) <= e_q < 2**31 and -(2**31) <= n_q < 2**31):
+        return None
+    return (r_q, e_q, n_q)
+
+
+def _write_planned(w: Writer, hop: int | None, parent: int | None, seq: int) -> None:
+    if hop is not None and not 0 <= hop < HOP_INFINITE:
+        raise WireFormatError(f"{_NAME}.planned_hop_count: {hop} out of range 0..254")
+    if parent is not None and not 0 <= parent < PARENT_NONE:
+        raise WireFormatError(f"{_NAME}.planned_parent: {parent} out of range 0..65534")
+    h = HOP_INFINITE if hop is None else hop
+    p = PARENT_NONE if parent is None else parent
+    w.u8(h, "planned_hop_count")
+    w.u16(p, "planned_parent")
+    w.u32(seq, "planned_seq")
+    if not _planned_ok(h, p, seq):
+        raise WireFormatError(
+            f"{_NAME}.planned_parent: hop {hop}, parent {parent}, seq {seq} is not canonical "
+            "(no route: no parent and seq 0; the BS: no parent; else a parent)"
+        )
+
+
+def _write_loiter(w: Writer, centre: Vec2 | None, radius_m: float) -> None:
+    if centre is None:
+        if radius_m != 0:
+            raise WireFormatError(f"{_NAME}.loiter_radius: {radius_m} m without a centre")
+        w.u16(0, "loiter_radius")
+        w.i32(0, "loiter_centre_e")
+        w.i32(0, "loiter_centre_n")
+        return
+    radius = fixed_point(radius_m, 10.0, _NAME, "loiter_radius")
+    if not 1 <= radius <= 0xFFFF:
+        raise WireFormatError(f"{_NAME}.loiter_radius: {radius_m} m out of range 0.1..6553.5")
+    w.u16(radius, "loiter_radius")
+    w.i32(fixed_point(centre[0], 100.0, _NAME, "loiter_centre_e"), "loiter_centre_e")
+    w.i32(fixed_point(centre[1], 100.0, _NAME, "loiter_centre_n"), "loiter_centre_n")

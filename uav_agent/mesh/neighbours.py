@@ -24,6 +24,14 @@ a node that stops hearing new numbers drops its route ``route_timeout_s`` after 
 one arrived, and a neighbour whose number is two or more behind is not a route at all.
 Counts above ``max_hop_count`` (15, the paper's 4-bit field) still count as no route.
 
+The *planned* hop count (Hello version 2) is the same distance vector over the graph of
+announced next waypoints instead of current links: 1 + the least planned hop count among
+live neighbours whose announced next waypoint lies within R of this node's own (see
+:meth:`NeighbourTable.planned_route`). It is dated by the same BS numbers, so that a
+cluster cut off from the BS lets go of it, and a neighbour whose planned route rests on
+this node (its planned parent) is not counted (split horizon), which keeps two nodes from
+holding each other up.
+
 The numbers are a high-water mark and never go back. So a BS that restarts its counter
 during a run is not believed again until its count passes the old one. The BS in this
 project keeps one counter for the whole run.
@@ -39,13 +47,15 @@ from operator import attrgetter
 
 import numpy as np
 
-from uav_agent.mesh.hello import Hello
-from uav_agent.mobility.grid import Grid
+from uav_agent.mesh.hello import Hello, PlannedEntry
+from uav_agent.mobility.grid import Grid, Vec2
 from uav_agent.mobility.records import NeighbourView
 from uav_agent.values import fast_frozen_init
 
 _log = logging.getLogger(__name__)
 _expires_at = attrgetter("expires_at_s")
+_NO_SEQ = 2**32
+"""A floor above every BS number: no planned route counts."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,6 +73,12 @@ class NeighbourParams:
         route_timeout_periods: a node keeps its route to the BS for this many Hello periods
             (plus one jitter) after its freshest BS sequence number last increased; see
             :attr:`route_timeout_s`.
+        planned_seq_slack: a planned route dated more than this many BS numbers before the
+            freshest the node knows is stale (0: only routes on the freshest count). Measured
+            (docs/bscap.md): 0 keeps about twice the UAV-time BS-connected that 3 does,
+            because a plan that outlives the route it rests on sends UAVs out of range.
+        triggered_gap_s: a UAV whose next waypoint or planned hop count changed sends a
+            triggered Hello no sooner than this after its previous Hello; 0: none.
     """
 
     hello_period_s: float = 2.0
@@ -71,6 +87,8 @@ class NeighbourParams:
     max_hop_count: int = 15
     expiry_grace_s: float = 0.0
     route_timeout_periods: int = 3
+    planned_seq_slack: int = 0
+    triggered_gap_s: float = 0.5
 
     def __post_init__(self) -> None:
         if self.hello_period_s <= 0 or not 0 <= self.hello_jitter_s < self.hello_period_s:
@@ -83,6 +101,10 @@ class NeighbourParams:
             raise ValueError("NeighbourParams: max_hop_count must lie in 1..254")
         if self.route_timeout_periods < 1:
             raise ValueError("NeighbourParams: route_timeout_periods must be >= 1")
+        if self.triggered_gap_s < 0:
+            raise ValueError("NeighbourParams: triggered_gap_s must be >= 0")
+        if self.planned_seq_slack < 0:
+            raise ValueError("NeighbourParams: planned_seq_slack must be >= 0")
 
     @property
     def expiry_s(self) -> float:
@@ -130,13 +152,66 @@ class NeighbourRecord:
     def node_id(self) -> int:
         return self.hello.node_id
 
-    def to_view(self, grid: Grid) -> NeighbourView:
+    def planned_point(self, grid: Grid) -> Vec2:
+        """Where its planned route is measured from: its next waypoint, else its position."""
+        h = self.hello
+        if h.next_waypoint_cell is None:
+            return h.position
+        return grid.cell_centre(*h.next_waypoint_cell)
+
+    def counts_as_planned(self, own_id: int, seq_floor: int) -> bool:
+        """Whether its planned route counts for node ``own_id``: announced, not resting on
+        ``own_id`` itself (split horizon), and dated at or after ``seq_floor``."""
+        h = self.hello
+        return (
+            h.planned_hop_count is not None
+            and h.planned_parent != own_id
+            and h.planned_seq >= seq_floor
+        )
+
+    def to_view(self, grid: Grid, own_id: int = -1, seq_floor: int = 1) -> NeighbourView:
         """The mobility models' view. The position fix is taken at reception time, so the
-        models need no clock shared with the sender (propagation delay is negligible)."""
+        models need no clock shared with the sender (propagation delay is negligible). The
+        planned hop count shows only where it counts (:meth:`counts_as_planned`)."""
         h = self.hello
         wp = None if h.next_waypoint_cell is None else grid.cell_centre(*h.next_waypoint_cell)
+        planned = h.planned_hop_count if self.counts_as_planned(own_id, seq_floor) else None
+        beyond = tuple(
+            grid.cell_centre(*e.cell)
+            for e in h.planned_neighbours
+            if e.node_id != own_id and e.parent != own_id
+        )
         # Positional: one view per received Hello, and keywords cost more to pass.
-        return NeighbourView(h.node_id, h.position, h.velocity, self.heard_at_s, wp, h.hop_count)
+        return NeighbourView(
+            h.node_id,
+            h.position,
+            h.velocity,
+            self.heard_at_s,
+            wp,
+            h.hop_count,
+            planned,
+            h.loiter_centre,
+            h.loiter_radius_m,
+            beyond,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class PlannedRoute:
+    """A node's planned route to the BS, as its Hello announces it.
+
+    Attributes:
+        hop_count: hops to the BS over announced next waypoints (BS = 0), or None.
+        parent: the neighbour it rests on (None for the BS and without a route).
+        seq: the BS sequence number it rests on (0 without a route).
+    """
+
+    hop_count: int | None = None
+    parent: int | None = None
+    seq: int = 0
+
+
+NO_PLANNED_ROUTE = PlannedRoute()
 
 
 class NeighbourTable:
@@ -164,6 +239,7 @@ class NeighbourTable:
         "_seq_raised_at_s",
         "_view_of",
         "_views",
+        "_views_floor",
         "_views_for",
         "is_bs",
         "own_id",
@@ -191,6 +267,7 @@ class NeighbourTable:
         # each entry's view until that neighbour's next Hello.
         self._views: tuple[NeighbourView, ...] = ()
         self._views_for: tuple[NeighbourRecord, ...] | None = None
+        self._views_floor = 1
         self._view_of: dict[int, NeighbourView] = {}
 
     def on_hello(self, hello: Hello, now: float) -> bool:
@@ -348,17 +425,85 @@ class NeighbourTable:
         hops = best.hello.hop_count + 1
         return hops if hops <= self.params.max_hop_count else None
 
+    def planned_seq_floor(self, now: float) -> int:
+        """The oldest BS number a planned route may rest on: ``planned_seq_slack`` numbers
+        behind :attr:`best_seq` while numbers keep coming (:meth:`route_is_fresh`);
+        once they stop, none (a cluster cut off from the BS plans no route through itself).
+        """
+        if not self.route_is_fresh(now):
+            return _NO_SEQ
+        return max(1, self._best_seq - self.params.planned_seq_slack)
+
+    def planned_route(
+        self, now: float, own_point: Vec2, grid: Grid, radio_range_m: float
+    ) -> PlannedRoute:
+        """This UAV's planned route from its planned point ``own_point`` (its next waypoint,
+        else its position): 1 + the least planned hop count among the live neighbours whose
+        planned route counts (:meth:`NeighbourRecord.counts_as_planned`) and whose planned
+        point lies within R of ``own_point``; ties go to the fresher number, then the lower
+        id. None beyond ``max_hop_count``. The BS announces its own (hop 0)."""
+        if self.is_bs:
+            raise ValueError("NeighbourTable.planned_route: the BS announces hop count 0")
+        floor = self.planned_seq_floor(now)
+        own_id = self.own_id
+        r2 = radio_range_m * radio_range_m
+        oe, on = own_point
+        best: NeighbourRecord | None = None
+        best_key = (0, 0)
+        for r in self.live(now):  # by id: the first of equal keys wins
+            if not r.counts_as_planned(own_id, floor):
+                continue
+            h = r.hello
+            pe, pn = r.planned_point(grid)
+            if (pe - oe) * (pe - oe) + (pn - on) * (pn - on) > r2:
+                continue
+            assert h.planned_hop_count is not None  # counts_as_planned
+            key = (h.planned_hop_count, -h.planned_seq)
+            if best is None or key < best_key:
+                best, best_key = r, key
+        if best is None:
+            return NO_PLANNED_ROUTE
+        hops = best_key[0] + 1
+        if hops > self.params.max_hop_count:
+            return NO_PLANNED_ROUTE
+        return PlannedRoute(hops, best.hello.node_id, best.hello.planned_seq)
+
+    def planned_neighbours(self, now: float, limit: int = 32) -> tuple[PlannedEntry, ...]:
+        """The UAVs whose planned route counts for this node, as its Hello lists them: at
+        most ``limit``, fewest planned hops first (then by id); the BS is left out (every
+        node knows where it is)."""
+        floor = self.planned_seq_floor(now)
+        own_id = self.own_id
+        counted = [
+            r.hello
+            for r in self.live(now)
+            if r.counts_as_planned(own_id, floor)
+            and r.hello.planned_parent is not None
+            and r.hello.next_waypoint_cell is not None
+        ]
+        counted.sort(key=lambda h: (h.planned_hop_count, h.node_id))
+        return tuple(
+            PlannedEntry(h.node_id, h.next_waypoint_cell, h.planned_parent)  # type: ignore[arg-type]
+            for h in counted[:limit]
+        )
+
     def mobility_views(self, now: float, grid: Grid) -> tuple[NeighbourView, ...]:
         """Live neighbours as the mobility models take them (one grid per table)."""
         live = self.live(now)
+        floor = self.planned_seq_floor(now)
+        if floor != self._views_floor:  # which planned routes count changed: new views
+            self._view_of.clear()
+            self._views_for = None
+            self._views_floor = floor
         if live is not self._views_for:  # the same tuple while no entry changed
             view_of = self._view_of
             views = []
+            own_id = self.own_id
             for r in live:
                 node_id = r.hello.node_id
                 v = view_of.get(node_id)
                 if v is None:
-                    v = view_of[node_id] = r.to_view(grid)
+                    v = view_of[node_id] = r.to_view(grid, own_id, floor)
                 views.append(v)
             self._views = tuple(views)
             self._views_for = live

@@ -5,11 +5,11 @@ Every packet starts with the same 5-byte header (all multi-byte fields big-endia
      0        1        2        3        4
     +--------+--------+--------+--------+--------+-- ... --+
     | magic  | version|  type  |   body length   |  body   |
-    |  0x50  |  0x01  |  u8    |   u16 (bytes)   |         |
+    |  0x50  |  0x02  |  u8    |   u16 (bytes)   |         |
     +--------+--------+--------+--------+--------+-- ... --+
 
 * ``magic`` 0x50 ('P') rejects stray datagrams cheaply.
-* ``version`` is the wire-format version of the whole protocol (currently 1). A decoder
+* ``version`` is the wire-format version of the whole protocol (currently 2). A decoder
   accepts only versions it knows; any change to any body layout bumps it.
 * ``type`` is a :class:`PacketType`; unknown values are rejected.
 * ``body length`` counts the bytes after the header and must match exactly: no trailing
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 MAGIC = 0x50
-WIRE_VERSION = 1
+WIRE_VERSION = 2
 HEADER = struct.Struct(">BBBH")
 HEADER_SIZE = HEADER.size  # 5
 

@@ -16,6 +16,18 @@ Per call (the agent core calls every control step), in this order:
    lowest hop count (the BS if it is a neighbour); if no neighbour has a route, take the
    best score regardless of connectivity. Off-map candidates are never taken.
 
+"BS-connected" follows ``BscapParams.connectivity`` (see :class:`BsConnectivity`):
+
+* ``oracle``, the BS-CAP authors' published rule: the candidate lies in the BS's component
+  of the graph over the BS and every UAV's true next waypoint (this UAV at the candidate).
+  Its fallback is the spec's (step 5), on the Hellos' hop counts. The authors' code falls
+  back on the true graph of current positions instead; measured here, that keeps a third
+  fewer UAVs BS-connected (a UAV whose route just broke drifts off at once, where the
+  Hellos' route lingers for a route timeout and steers it back; docs/bscap.md).
+* ``distributed``: within R of the BS or of the next waypoint of a neighbour whose planned
+  route counts (planned hop counts over announced next waypoints, from Hellos).
+* ``one-hop``: within R of the BS or of the next waypoint of a neighbour with a route now.
+
 Ties are broken with the caller's ``numpy.random.Generator``, which is drawn from only when
 there is a tie.
 """
@@ -29,10 +41,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from uav_agent.config.enums import BsConnectivity
 from uav_agent.mobility.collision import AvoidanceParams, avoidance_decision
 from uav_agent.mobility.connectivity import (
     alpha_weight,
     degree_and_local_bs_connected,
+    distributed_bs_connected,
     oracle_bs_connected,
 )
 from uav_agent.mobility.grid import Cell, Grid, Vec2
@@ -74,8 +88,9 @@ class BscapParams:
         diffusion: D, pheromone fraction diffused per second (used where the map is built).
         whole_map_merge: merge neighbours' whole maps (authors' code) instead of the Hello's
             5 x 5 patch (paper). Read by the agent core; selection does not depend on it.
-        oracle_connectivity: use the ORACLE BS-connectivity rule (global graph of every
-            UAV's next waypoint; needs an :class:`OracleView`) instead of the local rule.
+        connectivity: the BS-connectivity rule (``oracle`` needs an :class:`OracleView`).
+        planned_range_fraction: the distributed rule counts a candidate within this
+            fraction of R of a planned point (a margin for plans up to a Hello old).
         return_to_bs_without_route: with no route at all, steer toward the BS instead of
             taking the best score (the spec's default is the best score).
         avoidance_enabled: do collision avoidance.
@@ -98,7 +113,8 @@ class BscapParams:
     evaporation: float = 0.006
     diffusion: float = 0.006
     whole_map_merge: bool = False
-    oracle_connectivity: bool = False
+    connectivity: BsConnectivity = BsConnectivity.DISTRIBUTED
+    planned_range_fraction: float = 0.92
     return_to_bs_without_route: bool = False
     avoidance_enabled: bool = True
     avoidance_distance_m: float = 280.0
@@ -112,10 +128,17 @@ class BscapParams:
             raise ValueError("BscapParams: radio_range_m and beta must be positive")
         if self.candidate_step_cells < 1:
             raise ValueError("BscapParams: candidate_step_cells must be >= 1")
+        if not 0 < self.planned_range_fraction <= 1:
+            raise ValueError("BscapParams: planned_range_fraction must lie in (0, 1]")
         if not 0.0 < self.degree_full_weight_fraction < 1.0:
             raise ValueError("BscapParams: degree_full_weight_fraction must lie in (0, 1)")
         if not self.candidate_turns_deg or any(t % 45.0 != 0.0 for t in self.candidate_turns_deg):
             raise ValueError("BscapParams: candidate_turns_deg must be multiples of 45")
+
+    @property
+    def oracle_connectivity(self) -> bool:
+        """Whether the rule is the oracle (the engine then hands out an OracleView)."""
+        return self.connectivity is BsConnectivity.ORACLE
 
     @property
     def candidate_sector_deltas(self) -> tuple[int, ...]:
@@ -226,7 +249,7 @@ def select_waypoint(
         rng: the UAV's seeded generator, for ties.
         params: the parameters.
         mask: TC-Pipe mask (True = pheromone treated as 0 for scoring), or None.
-        oracle: global next waypoints; required when ``params.oracle_connectivity``.
+        oracle: every UAV's true next waypoint; required by the oracle rule.
     """
     return _select_waypoint(
         now, own, neighbours, pheromone, rng, params, params.avoidance, mask, oracle
@@ -309,6 +332,7 @@ def choose_forward_candidate(
         )
     points = [grid.cell_centre(*c) for c in cells]
     p = pheromone.smoothed_at(cells, mask)
+    rule = params.connectivity
     deg, local = degree_and_local_bs_connected(
         points,
         others,
@@ -319,11 +343,19 @@ def choose_forward_candidate(
     alpha = [alpha_weight(d, params.beta) for d in deg]
     score = [a * (1.0 - pk) for a, pk in zip(alpha, p, strict=True)]  # alpha * (1 - p)
     connected: list[bool]
-    if params.oracle_connectivity:
+    if rule is BsConnectivity.ORACLE:
         if oracle is None:
             raise ValueError("choose_forward_candidate: oracle_connectivity needs an OracleView")
         connected = oracle_bs_connected(
             points, own.node_id, oracle, params.bs_position, params.radio_range_m
+        ).tolist()
+    elif rule is BsConnectivity.DISTRIBUTED:
+        connected = distributed_bs_connected(
+            points,
+            others,
+            params.bs_position,
+            params.radio_range_m,
+            params.planned_range_fraction,
         ).tolist()
     else:
         connected = local

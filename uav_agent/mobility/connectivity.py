@@ -88,6 +88,29 @@ def local_bs_connected(
     return np.asarray(near_bs | near_routed, dtype=np.bool_)
 
 
+def distributed_bs_connected(
+    candidates: Sequence[Vec2],
+    neighbours: Sequence[NeighbourView],
+    bs_position: Vec2,
+    radio_range_m: float,
+    range_fraction: float = 1.0,
+) -> NDArray[np.bool_]:
+    """Distributed rule: within R of the BS, or within ``range_fraction`` R of the planned
+    point of a neighbour whose planned route counts (``planned_hop_count`` set: announced,
+    fresh, not resting on the deciding UAV; the neighbour table decides that when it builds
+    the views) or of a planned point a neighbour lists two hops out (``planned_beyond``).
+    The BS does not move; the planned points are up to a Hello old, hence the margin."""
+    near_bs = _distances(candidates, [bs_position])[:, 0] <= radio_range_m
+    radio_range_m *= range_fraction
+    planned = [nb.planned_position for nb in neighbours if nb.planned_hop_count is not None]
+    for nb in neighbours:  # two hops of the planned graph, from the neighbours' lists
+        planned.extend(nb.planned_beyond)
+    if not planned:
+        return near_bs
+    near = np.any(_distances(candidates, planned) <= radio_range_m, axis=1)
+    return np.asarray(near_bs | near, dtype=np.bool_)
+
+
 def degree_and_local_bs_connected(
     candidates: Sequence[Vec2],
     neighbours: Sequence[NeighbourView],
@@ -151,3 +174,21 @@ def oracle_bs_connected(
     return np.asarray(
         np.any(_distances(candidates, component) <= radio_range_m, axis=1), dtype=np.bool_
     )
+
+
+def bs_hops(points: Sequence[Vec2], bs_position: Vec2, radio_range_m: float) -> list[int | None]:
+    """Hop count to the BS of each point over the unit-disk graph of the BS and ``points``
+    (None: not in the BS's component). Breadth first, one vectorised level at a time."""
+    nodes = [bs_position, *points]
+    adj = _distances(nodes, nodes) <= radio_range_m
+    level = np.full(len(nodes), -1, dtype=np.int64)
+    level[0] = 0
+    frontier = np.zeros(len(nodes), dtype=np.bool_)
+    frontier[0] = True
+    depth = 0
+    while frontier.any():
+        depth += 1
+        new = adj[frontier].any(axis=0) & (level < 0)
+        level[new] = depth
+        frontier = new
+    return [None if h < 0 else int(h) for h in level[1:].tolist()]

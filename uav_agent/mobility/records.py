@@ -58,6 +58,15 @@ class NeighbourView:
         next_waypoint: centre of its announced next-waypoint cell, or None (e.g. the BS);
             models then use its position.
         hop_count: its announced hop count to the BS (BS = 0), or None when it has no route.
+        planned_hop_count: its announced planned hop count (hops to the BS over announced
+            next waypoints), or None when it announces none *or* the receiver may not count
+            it: the planned route rests on the receiver itself, or is stale (see
+            :meth:`uav_agent.mesh.neighbours.NeighbourTable.planned_route`).
+        loiter_centre: the centre of the circle it announces it loiters on, or None.
+        loiter_radius_m: that circle's radius, metres (0 when not loitering).
+        planned_beyond: the next waypoints (cell centres) of the UAVs it announces as its
+            planned neighbours, less the receiver itself and those resting on the receiver:
+            BS-connected planned points two hops away.
     """
 
     node_id: int
@@ -66,6 +75,10 @@ class NeighbourView:
     fix_time_s: float
     next_waypoint: Vec2 | None
     hop_count: int | None
+    planned_hop_count: int | None = None
+    loiter_centre: Vec2 | None = None
+    loiter_radius_m: float = 0.0
+    planned_beyond: tuple[Vec2, ...] = ()
 
     def predicted_position(self, t: float) -> Vec2:
         """Dead-reckoned position at time ``t`` (straight line at constant velocity)."""
@@ -112,7 +125,7 @@ class Reason(StrEnum):
     AVOID_COLLISION = "avoid-collision"
     """A neighbour is predicted too close: a short waypoint away from it."""
     POTENTIAL_FIELD = "potential-field"
-    """ConCov: along the sum of repulsion and attraction."""
+    """ConCov: along the resultant of exploration, separation and cohesion."""
     HOLD_HEADING = "hold-heading"
     """ConCov: no force acts, carry on along the current heading."""
     RANDOM = "random"

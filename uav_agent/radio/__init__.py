@@ -1,4 +1,4 @@
-"""The radio layer: CBR traffic, the EDF MAC queue, demand-based TDMA and packet fates.
+"""The radio layer: CBR traffic, the EDF MAC queue, a conflict-free TDMA and packet fates.
 
 See ``docs/radio.md`` for the model. Everything here is sans-IO: ``now`` is passed in.
 """
@@ -16,7 +16,8 @@ from uav_agent.radio.ledger import (
     PacketLedger,
 )
 from uav_agent.radio.queue import TxQueue
-from uav_agent.radio.tdma import conflict_matrix, demand_shares, slots_per_frame
+from uav_agent.radio.schedule import FrameSchedule, frame_schedule, frame_shares, whole_slots
+from uav_agent.radio.tdma import conflict_matrix, slots_per_frame
 from uav_agent.radio.traffic import CbrSource
 
 __all__ = [
@@ -29,12 +30,15 @@ __all__ = [
     "TTL",
     "CbrSource",
     "DataBurst",
+    "FrameSchedule",
     "PacketLedger",
     "RadioLayer",
     "RadioParams",
     "Transmission",
     "TxQueue",
     "conflict_matrix",
-    "demand_shares",
+    "frame_schedule",
+    "frame_shares",
     "slots_per_frame",
+    "whole_slots",
 ]

@@ -52,6 +52,7 @@ class RadioParams:
     mac_retry_limit: int = 3
     mac_frame_s: float = 0.1
     active_link_window_s: float = 2.0
+    max_hold_s: float = 0.5
 
     def __post_init__(self) -> None:
         if not (
@@ -65,6 +66,7 @@ class RadioParams:
             and self.mac_retry_limit >= 0
             and self.mac_frame_s > 0
             and self.active_link_window_s >= 0
+            and self.max_hold_s > 0
         ):
             raise ValueError(f"RadioParams: a value is out of range: {self}")
 
@@ -198,7 +200,7 @@ class RadioLayer:
             self.ledger.settle(DELIVERED, arrived, now)
             self.counters["data_packets_delivered"] += burst.count
             return
-        refused = self.queue.push(arrived)
+        refused = self.queue.push(arrived, now)
         if refused is not None:
             self._drop(QUEUE, refused, now)
 
@@ -244,7 +246,7 @@ class RadioLayer:
             return
         self.ledger.generated(burst)
         self.counters["data_packets_generated"] += burst.count
-        refused = self.queue.push(burst)
+        refused = self.queue.push(burst, now)
         if refused is not None:
             self._drop(QUEUE, refused, now)
 
@@ -254,6 +256,8 @@ class RadioLayer:
             if burst.flow_id not in routed:
                 routed[burst.flow_id] = has_route(burst.flow_id)
             self._drop(TTL if routed[burst.flow_id] else NO_ROUTE, burst, now)
+        for burst in self.queue.drop_held(now, self.params.max_hold_s):
+            self._drop(QUEUE, burst, now)
 
     def _drop(self, fate: str, burst: DataBurst, now: float) -> None:
         self.ledger.settle(fate, burst, now)

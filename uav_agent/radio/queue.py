@@ -33,10 +33,10 @@ from collections.abc import Callable
 
 from uav_agent.radio.burst import DataBurst
 
-# (head deadline, flow_id, head seq, insertion number, burst): the first three are the EDF
-# key of the burst's head packet; the insertion number keeps the order total and
-# deterministic without ever comparing bursts.
-_Entry = tuple[float, int, int, int, DataBurst]
+# (head deadline, flow_id, head seq, insertion number, arrival time, burst): the first
+# three are the EDF key of the burst's head packet; the insertion number keeps the order
+# total and deterministic without ever comparing bursts (or arrival times).
+_Entry = tuple[float, int, int, int, float, DataBurst]
 
 
 class TxQueue:
@@ -75,14 +75,15 @@ class TxQueue:
 
     # --- updates ----------------------------------------------------------------------
 
-    def push(self, burst: DataBurst) -> DataBurst | None:
-        """Enqueue ``burst``; return the newest packets that do not fit (None if all fit)."""
+    def push(self, burst: DataBurst, now: float = 0.0) -> DataBurst | None:
+        """Enqueue ``burst``, arrived at ``now``; return the newest packets that do not fit
+        (None if all fit)."""
         room = self.limit_packets - self._len
         if room <= 0:
             return burst
         kept, refused = burst.split(room)
         if kept is not None:
-            self._insert(kept)
+            self._insert(kept, now)
         return refused
 
     def expire(self, now: float) -> list[DataBurst]:
@@ -93,12 +94,27 @@ class TxQueue:
             # alive, every packet of the flow is. (The heap is looked up each time: taking
             # its last burst deletes it and re-inserting the live part makes a new one.)
             while (heap := self._heaps.get(flow_id)) and heap[0][0] < now:
-                burst = self._take_root(flow_id)
+                burst, arrived = self._take_root(flow_id)
                 dead, alive = burst.split(burst.expired_count(now))
                 if alive is not None:
-                    self._insert(alive)
+                    self._insert(alive, arrived)
                 if dead is not None:
                     out.append(dead)
+        return out
+
+    def drop_held(self, now: float, max_hold_s: float) -> list[DataBurst]:
+        """Remove and return the bursts at the head of their flow that arrived before
+        ``now - max_hold_s`` (head drop: the overload remedy of ``docs/radio.md``).
+
+        Only heads are checked: a flow's packets reach a node in deadline order along its
+        route, so its head is its oldest arrival (after a route change, a later arrival
+        can sit ahead of an older one for a moment and shield it until it leaves).
+        """
+        out: list[DataBurst] = []
+        horizon = now - max_hold_s
+        for flow_id in sorted(self._heaps):
+            while (heap := self._heaps.get(flow_id)) and heap[0][4] < horizon:
+                out.append(self._take_root(flow_id)[0])
         return out
 
     def pop(self, n: int, eligible: Callable[[int], bool]) -> list[DataBurst]:
@@ -108,15 +124,20 @@ class TxQueue:
         if n <= 0:
             return []
         flows = [f for f in sorted(self._heaps) if eligible(f)]
+        # When the slots cannot take every eligible packet, which ones leave matters: serve
+        # them in exact EDF order. Whole bursts would hand every deadline tie to the lower
+        # flow id, burst after burst, and with the hold limit the other flow's tail is
+        # then dropped frame after frame (two flows merging at a relay: 90 % / 10 %).
+        exact = self.packet_exact or sum(self._packets[f] for f in flows) > n
         out: list[DataBurst] = []
         while n > 0 and flows:
             best = min(flows, key=lambda f: self._heaps[f][0][:3])
-            burst = self._take_root(best)
-            rival = self._best_head(flows) if self.packet_exact else None
+            burst, arrived = self._take_root(best)
+            rival = self._best_head(flows) if exact else None
             take = burst.count if rival is None else self._count_before(burst, rival)
             head, tail = burst.split(min(take, n))
             if tail is not None:
-                self._insert(tail)
+                self._insert(tail, arrived)
             if best not in self._heaps:
                 flows.remove(best)
             assert head is not None  # take >= 1 and n >= 1
@@ -126,7 +147,7 @@ class TxQueue:
 
     def peek(self) -> list[DataBurst]:
         """Everything queued, in EDF order of the bursts' heads, left in place."""
-        return [e[4] for e in sorted(e for heap in self._heaps.values() for e in heap)]
+        return [e[5] for e in sorted(e for heap in self._heaps.values() for e in heap)]
 
     def drain(self) -> list[DataBurst]:
         """Remove and return everything, in EDF order of the bursts' heads."""
@@ -135,20 +156,29 @@ class TxQueue:
         self._packets.clear()
         self._len = 0
         self._bursts = 0
-        return [e[4] for e in entries]
+        return [e[5] for e in entries]
 
     # --- internals --------------------------------------------------------------------
 
-    def _insert(self, burst: DataBurst) -> None:
-        entry = (burst.first_deadline_s, burst.flow_id, burst.first_seq, next(self._order), burst)
+    def _insert(self, burst: DataBurst, arrived: float) -> None:
+        entry = (
+            burst.first_deadline_s,
+            burst.flow_id,
+            burst.first_seq,
+            next(self._order),
+            arrived,
+            burst,
+        )
         heapq.heappush(self._heaps.setdefault(burst.flow_id, []), entry)
         self._packets[burst.flow_id] = self._packets.get(burst.flow_id, 0) + burst.count
         self._len += burst.count
         self._bursts += 1
 
-    def _take_root(self, flow_id: int) -> DataBurst:
+    def _take_root(self, flow_id: int) -> tuple[DataBurst, float]:
+        """Pop the head burst of ``flow_id`` and its arrival time."""
         heap = self._heaps[flow_id]
-        burst = heapq.heappop(heap)[4]
+        entry = heapq.heappop(heap)
+        burst, arrived = entry[5], entry[4]
         if not heap:
             del self._heaps[flow_id]
         left = self._packets[flow_id] - burst.count
@@ -158,7 +188,7 @@ class TxQueue:
             del self._packets[flow_id]
         self._len -= burst.count
         self._bursts -= 1
-        return burst
+        return burst, arrived
 
     def _best_head(self, flows: list[int]) -> tuple[float, int, int] | None:
         heads = [self._heaps[f][0][:3] for f in flows if f in self._heaps]

@@ -1,27 +1,22 @@
-"""Demand-based distributed TDMA (``algorithms.md``, "MAC and channel"), as numpy functions.
+"""The distributed TDMA's geometry (``algorithms.md``, "MAC and channel"), as numpy functions.
 
-A frame of ``frame_s`` holds :func:`slots_per_frame` data slots of one packet each. Nodes
-within ``hops`` (2) hops in the unit-disk graph contend for the same slots
-(:func:`conflict_matrix`); beyond that, slots are reused. Within contention, capacity goes
-to the nodes with traffic in proportion to their backlog, after each keeps its control
-slots (:func:`demand_shares`). See ``docs/radio.md`` for the rule and why it is feasible.
+A frame of ``frame_s`` holds :func:`slots_per_frame` slots of one packet each. Nodes within
+``hops`` (``radio.interference_hops``, 2) hops in the unit-disk graph conflict
+(:func:`conflict_matrix`): they may not transmit in the same slot; beyond that, slots are
+reused. The frame's schedule over those conflicts is :mod:`uav_agent.radio.schedule`.
 
-Only the nodes with traffic (``k``, a handful) enter the matrices; the live nodes that can
-relay interference (``m``, the whole swarm) appear as a ``k x m`` distance matrix, never
-``m x m`` for the default 2 hops.
+Only the nodes with traffic (``k``, a handful) enter the matrices; the nodes that can
+relay interference (``m``: every node that sends or receives data, ``docs/radio.md``)
+appear as a ``k x m`` distance matrix, never ``m x m`` for the default 2 hops.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
-
-#: A contention set whose residual capacity is below this fraction of a frame is full.
-FULL_EPS = 1e-9
 
 
 def slots_per_frame(frame_s: float, channel_bps: float, packet_bytes: int) -> float:
@@ -78,61 +73,3 @@ def conflict_matrix(
         out |= (reach(math.ceil(hops / 2)) @ reach(hops // 2).T) > 0
     np.fill_diagonal(out, True)
     return out
-
-
-def demand_shares(
-    backlog: npt.ArrayLike,
-    conflict: npt.ArrayLike,
-    slots: float,
-    control_slots: int,
-    *,
-    passes: int = 4,
-) -> NDArray[np.float64]:
-    """Data slots per node this frame, proportional to backlog within contention.
-
-    ``C_j`` is the row ``j`` of ``conflict`` restricted to nodes with backlog; its data
-    capacity is ``S_j = max(0, slots - control_slots * |C_j|)``. Node ``i`` gets
-    ``min(b_i, b_i * min_{j in C_i} S_j / B_j)`` with ``B_j = sum_{l in C_j} b_l``: every
-    ``C_j`` then sums to ``<= S_j``. Up to ``passes`` further rounds apply the same rule to
-    the residual capacities and the residual backlogs of the nodes in no full set, handing
-    on what nodes capped at their backlog left. A node with zero backlog gets 0.
-    """
-    b = np.asarray(backlog, dtype=np.float64).reshape(-1)
-    c = np.asarray(conflict, dtype=bool)
-    k = len(b)
-    if c.shape != (k, k):
-        raise ValueError(f"demand_shares: conflict must be ({k}, {k}), got {c.shape}")
-    if np.any(b < 0):
-        raise ValueError("demand_shares: backlog must be >= 0")
-    active = b > 0
-    # Contention sets over the nodes with traffic only: an idle node keeps no slots.
-    sets = c & active[None, :]
-    sets[np.arange(k), np.arange(k)] = active
-    capacity = np.maximum(0.0, slots - control_slots * sets.sum(axis=1))
-    shares = np.zeros(k)
-    demand = b.copy()
-    for _ in range(1 + max(0, passes)):
-        extra = _proportional(demand, sets, capacity)
-        if not np.any(extra > 0):
-            break
-        shares += extra
-        # Residual of every set, clipped against rounding so it never goes negative.
-        capacity = np.maximum(0.0, capacity - sets.astype(np.float64) @ extra)
-        # A node in a full set can get nothing more; its unmet backlog must not dilute
-        # the leftovers of its other sets, so it leaves the residual demand.
-        full = capacity <= FULL_EPS * max(1.0, slots)
-        held = (sets & full[None, :]).any(axis=1)
-        demand = np.where(held, 0.0, np.maximum(0.0, b - shares))
-    return shares
-
-
-def _proportional(
-    demand: NDArray[np.float64], sets: NDArray[np.bool_], capacity: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """One round of the rule: ``min(d_i, d_i * min_{j in C_i} S_j / D_j)``."""
-    total = sets.astype(np.float64) @ demand  # D_j = sum over C_j
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio: NDArray[Any] = np.where(total > 0, capacity / total, np.inf)
-    # sets is symmetric, so "j in C_i" is row i as well.
-    worst = np.where(sets, ratio[None, :], np.inf).min(axis=1, initial=np.inf)
-    return np.asarray(np.minimum(demand, demand * np.where(np.isfinite(worst), worst, 0.0)))

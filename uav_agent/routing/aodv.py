@@ -6,9 +6,13 @@
   with an RREP unicast back along the reverse hops; each node forwarding the RREP installs
   its forward entry flow -> the neighbour the RREP came from. The source takes the first
   RREP: the shortest route, in practice.
-* Retries: ``rreq_retries`` retries, the timeout doubling each time from
-  ``discovery_timeout_s``, each with a new RREQ id (an RREP to any of them answers); then
-  ``discovery_failed`` and ``retry_backoff_s`` of IDLE before a new discovery.
+* Retries (RFC 3561 6.3): ``rreq_retries`` retries, each with a new RREQ id (an RREP to
+  any of them answers), the wait for an RREP ``NET_TRAVERSAL_TIME x 2^attempt`` (1.2, 2.4,
+  4.8 s); then ``discovery_failed`` and, after ``discovery_holdoff_s`` (default 0: a
+  continuous flow always has data to send), a new discovery. An RREQ travels at most
+  ``net_diameter_hops`` hops.
+* Make before break has nothing to do here: AODV learns of a failing route only from a
+  failed unicast (its own or a RERR), when the route is already gone.
 * Breaks: a node whose unicast to its next hop goes unacknowledged drops the entries
   through it and sends a RERR upstream; nodes upstream pass it on and drop theirs; the
   source records ``route_break`` (``link`` for its own next hop, ``rerr`` for a RERR) and

@@ -21,13 +21,16 @@ which is the source node's id):
 * ``route_break`` {flow, route: [ids], reason}: the source lost its active route (``link``:
   a link break reported; ``rerr``: an RERR received; ``energy``; ``timeout``).
 * ``discovery_failed`` {flow}: all RREQ retries went unanswered.
+* ``rediscovery`` {flow, route: [ids], reason}: Pipe: the active route fails eq. 2
+  (``lifetime``) or 3 (``energy``) and the pipe holds no alternative: a new discovery
+  starts while the route keeps carrying the flow (make before break; not a break).
 * ``mask_on`` / ``mask_off`` {flow, cell: [ix, iy], orientation}: TC-Pipe mask announced
   by a route node / retracted.
 * ``relay_on`` / ``relay_off`` {flow, point: [e, n]}: Relay: a node became a relay / stopped.
 
-Values the schemes use beyond those (see each scheme's module): ``route_break`` reason
-``no_valid_route`` (Pipe: the pipe holds no route meeting eqs. 2 and 3; a new discovery
-follows); ``route_switch`` reasons ``lifetime``, ``energy``, ``shorter``; ``rrep_choice``
+Values the schemes use beyond those (see each scheme's module): ``route_switch`` reasons
+``lifetime``, ``energy``, ``shorter`` and ``rediscovery`` (the pick of a make-before-break
+discovery replaces the old route); ``rrep_choice``
 costs are None for candidates outside eq. 4's set (and for the chosen route when no
 candidate was admissible); ``mask_*`` orientation is ``east_west`` or ``north_south``.
 """
@@ -64,8 +67,19 @@ class RoutingParams:
     notify_period_s: float = 2.0
     rrep_window_s: float = 0.5
     bs_answer_window_s: float = 0.1
-    discovery_timeout_s: float = 1.0
+    node_traversal_time_s: float = 0.04
+    """RFC 3561 NODE_TRAVERSAL_TIME: one hop's traversal, queueing included (40 ms)."""
+    net_diameter_hops: int = 15
+    """RFC 3561 NET_DIAMETER: the most hops a route may have (RFC: 35; here the Hello's
+    hop-count limit)."""
     rreq_retries: int = 2
+    """RFC 3561 RREQ_RETRIES: retries of a discovery before it is given up."""
+    discovery_holdoff_s: float = 0.0
+    """After a discovery is given up, the source waits this long before a new one. RFC 3561
+    has none: a source with data to send starts again (a continuous flow always has)."""
+    rreq_distance_slack_m: float = 250.0
+    """Pipe: a UAV forwards an RREQ copy only if it is less than this much farther from the
+    BS than the node it heard the copy from (0: strictly closer)."""
     rreq_cache_s: float = 6.0
     tc_threshold: int = 2
     mask_range_factor: float = 1.0
@@ -77,22 +91,36 @@ class RoutingParams:
     """A link is active if it carried data within this long (the Hello period; for IL)."""
     max_pipe_routes: int = 64
     """A pipe search weighs at most this many routes, fewest hops first."""
-    retry_backoff_s: float = 10.0
-    """After a failed discovery the source waits this long before trying again."""
     bs_position: Vec2 = (3000.0, 200.0)
     """Where the BS is (known to every node: Pipe sends RREQs only toward it)."""
     rreq_copies: int = 3
     """Pipe: distinct copies of one RREQ (origin, rreq id) a node forwards at most, so that
     several routes reach the BS without a broadcast storm."""
 
+    @property
+    def net_traversal_time_s(self) -> float:
+        """RFC 3561 NET_TRAVERSAL_TIME = 2 x NODE_TRAVERSAL_TIME x NET_DIAMETER: the wait
+        for an RREP to the first RREQ of a discovery (1.2 s with the defaults)."""
+        return 2.0 * self.node_traversal_time_s * self.net_diameter_hops
+
+    def rrep_wait_s(self, attempt: int) -> float:
+        """The wait for an RREP after the RREQ of ``attempt`` (0 = the first): RFC 3561's
+        binary exponential backoff, ``NET_TRAVERSAL_TIME x 2^attempt``."""
+        return self.net_traversal_time_s * 2.0**attempt
+
 
 @dataclass(frozen=True, slots=True)
 class OwnState:
-    """The node's own state: its autopilot's telemetry (the BS: fixed position, full energy)."""
+    """The node's own state: its autopilot's telemetry (the BS: fixed position, full energy),
+    and the loiter circle it was commanded to fly, if any (``loiter_centre`` None and
+    ``loiter_radius_m`` 0 when it is not loitering): link lifetimes to a loitering node are
+    predicted along its circle."""
 
     position: Vec2
     velocity: Vec2
     energy_pct: float
+    loiter_centre: Vec2 | None = None
+    loiter_radius_m: float = 0.0
 
 
 class NodeView(Protocol):
@@ -130,6 +158,15 @@ class FlowState(StrEnum):
     """First RREP in; collecting more for ``rrep_window_s`` (Pipe)."""
     ACTIVE = "active"
     """A valid route carries the flow."""
+    REDISCOVERING = "rediscovering"
+    """Pipe: a route carries the flow while a new discovery runs (make before break): its
+    predicted lifetime or energy fails and the pipe holds no alternative."""
+    RECOLLECTING = "recollecting"
+    """Pipe: as REDISCOVERING, with the new discovery's first RREP in: collecting more."""
+
+
+ROUTED_STATES = frozenset({FlowState.ACTIVE, FlowState.REDISCOVERING, FlowState.RECOLLECTING})
+"""The states in which the source has a route that carries its flow."""
 
 
 class RoutingScheme(ABC):

@@ -17,7 +17,8 @@ AODV (and Relay)::
     IDLE         BACKOFF_END  start_discovery      DISCOVERING
     DISCOVERING  RREP         accept_route         ACTIVE
     DISCOVERING  TIMEOUT      retry_discovery      DISCOVERING   (fires GIVE_UP when out)
-    DISCOVERING  GIVE_UP      fail_discovery       IDLE          (backoff deadline)
+    DISCOVERING  GIVE_UP      fail_discovery       IDLE          (BACKOFF_END at once, or
+                                                                  after discovery_holdoff_s)
     ACTIVE       LINK_BREAK   break_and_discover   DISCOVERING
     ACTIVE       RERR         break_and_discover   DISCOVERING
 
@@ -36,6 +37,30 @@ Pipe (and TC-Pipe, ConCov-Pipe)::
     ACTIVE       RERR            break_and_repair     ACTIVE        (fires NO_ROUTE if none)
     ACTIVE       NOTIFY_TIMEOUT  break_and_discover   DISCOVERING
     ACTIVE       NO_ROUTE        start_discovery      DISCOVERING
+    ACTIVE       REDISCOVER      start_rediscovery    REDISCOVERING (route kept)
+    REDISCOVERING  RREP          collect_first        RECOLLECTING  (window deadline)
+    REDISCOVERING  TIMEOUT       retry_discovery      REDISCOVERING (fires GIVE_UP when out)
+    REDISCOVERING  GIVE_UP       fail_rediscovery     ACTIVE        (route kept)
+    REDISCOVERING  NOTIFY        keep_notify          REDISCOVERING
+    REDISCOVERING  LINK_BREAK    drop_route           DISCOVERING   (discovery runs on)
+    REDISCOVERING  RERR          drop_route           DISCOVERING
+    RECOLLECTING   RREP          collect_rrep         RECOLLECTING
+    RECOLLECTING   WINDOW_END    choose_route         ACTIVE        (a switch, not a break)
+    RECOLLECTING   NOTIFY        keep_notify          RECOLLECTING
+    RECOLLECTING   LINK_BREAK    drop_route           COLLECTING    (collection runs on)
+    RECOLLECTING   RERR          drop_route           COLLECTING
+
+Make before break (``algorithms.md``, "Route maintenance"): a route that fails the
+lifetime or energy condition with no alternative in the pipe keeps carrying the flow while
+a new discovery runs (REDISCOVERING, RECOLLECTING); only a failed unicast on it (a link
+break or a RERR) drops it, and the discovery then runs on without it.
+
+Retry timing (RFC 3561 6.3, every scheme): the wait for an RREP after attempt ``k`` is
+``NET_TRAVERSAL_TIME x 2^k`` (:meth:`~uav_agent.routing.base.RoutingParams.rrep_wait_s`);
+after ``rreq_retries`` retries the discovery is given up (``discovery_failed``) and, with
+``discovery_holdoff_s`` 0 (the default: a continuous flow always has data to send), a new
+one starts at once. A rediscovery given up leaves the flow on its route; the next
+Notify_Source re-check starts another if the route still fails.
 """
 
 from __future__ import annotations
@@ -77,6 +102,9 @@ class FlowEvent(StrEnum):
     """No Notify_Source for ``route_timeout_s``: the BS no longer hears the flow."""
     NO_ROUTE = "no_route"
     """The pipe holds no usable route (follow-up of NOTIFY, LINK_BREAK, RERR)."""
+    REDISCOVER = "rediscover"
+    """The active route fails eq. 2 or 3 and the pipe holds no alternative (follow-up of
+    NOTIFY): discover anew while the route still carries the flow."""
 
 
 class Action(StrEnum):
@@ -92,6 +120,10 @@ class Action(StrEnum):
     RECHECK_ROUTE = "recheck_route"
     BREAK_AND_DISCOVER = "break_and_discover"
     BREAK_AND_REPAIR = "break_and_repair"
+    START_REDISCOVERY = "start_rediscovery"
+    FAIL_REDISCOVERY = "fail_rediscovery"
+    KEEP_NOTIFY = "keep_notify"
+    DROP_ROUTE = "drop_route"
 
 
 S = FlowState
@@ -124,6 +156,18 @@ PIPE_TRANSITIONS: Transitions = {
     (S.ACTIVE, E.RERR): (A.BREAK_AND_REPAIR, S.ACTIVE),
     (S.ACTIVE, E.NOTIFY_TIMEOUT): (A.BREAK_AND_DISCOVER, S.DISCOVERING),
     (S.ACTIVE, E.NO_ROUTE): (A.START_DISCOVERY, S.DISCOVERING),
+    (S.ACTIVE, E.REDISCOVER): (A.START_REDISCOVERY, S.REDISCOVERING),
+    (S.REDISCOVERING, E.RREP): (A.COLLECT_FIRST, S.RECOLLECTING),
+    (S.REDISCOVERING, E.TIMEOUT): (A.RETRY_DISCOVERY, S.REDISCOVERING),
+    (S.REDISCOVERING, E.GIVE_UP): (A.FAIL_REDISCOVERY, S.ACTIVE),
+    (S.REDISCOVERING, E.NOTIFY): (A.KEEP_NOTIFY, S.REDISCOVERING),
+    (S.REDISCOVERING, E.LINK_BREAK): (A.DROP_ROUTE, S.DISCOVERING),
+    (S.REDISCOVERING, E.RERR): (A.DROP_ROUTE, S.DISCOVERING),
+    (S.RECOLLECTING, E.RREP): (A.COLLECT_RREP, S.RECOLLECTING),
+    (S.RECOLLECTING, E.WINDOW_END): (A.CHOOSE_ROUTE, S.ACTIVE),
+    (S.RECOLLECTING, E.NOTIFY): (A.KEEP_NOTIFY, S.RECOLLECTING),
+    (S.RECOLLECTING, E.LINK_BREAK): (A.DROP_ROUTE, S.COLLECTING),
+    (S.RECOLLECTING, E.RERR): (A.DROP_ROUTE, S.COLLECTING),
 }
 """Pipe's, TC-Pipe's and ConCov-Pipe's source (see the module docstring)."""
 
@@ -132,6 +176,8 @@ TIMER_EVENT: Mapping[FlowState, FlowEvent] = {
     S.DISCOVERING: E.TIMEOUT,
     S.COLLECTING: E.WINDOW_END,
     S.ACTIVE: E.NOTIFY_TIMEOUT,
+    S.REDISCOVERING: E.TIMEOUT,
+    S.RECOLLECTING: E.WINDOW_END,
 }
 """The event a state's deadline fires."""
 

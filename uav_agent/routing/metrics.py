@@ -12,9 +12,11 @@ percent. Equation numbers are those of the paper's Pipe routing section
   satisfy eqs. 2 and 3; only routes with ``HC_R <= HC_min + 3`` are considered.
 
 Link lifetime is the standard link-expiration formula (``algorithms.md``, "Link lifetime,
-route metrics"), 2-D, on straight-line extrapolation of the current velocities: a loitering
-UAV is *not* predicted along its circle (decision: the Hello carries position and velocity
-only, and a refresh every Hello period corrects the straight-line guess).
+route metrics"), 2-D, on straight-line extrapolation of the current velocities
+(:func:`link_lifetime`). A loitering UAV (a target UAV, a relay, a UAV circling the BS)
+announces its circle, and a link with a loitering end is predicted along the circle
+(:func:`llt_with_loiter`, :func:`predict_motion`): a straight line from a circling UAV
+leaves the circle within seconds, and refused links to target UAVs that never left range.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 if TYPE_CHECKING:
     import networkx as nx
@@ -78,6 +82,229 @@ def link_lifetime(
     disc = max(0.0, speed_sq * radius * radius - (a * d - b * c) ** 2)
     llt = (-(a * b + c * d) + math.sqrt(disc)) / speed_sq
     return min(cap, max(0.0, llt))
+
+
+# --- loitering ends -----------------------------------------------------------------------
+
+#: A node flying its announced loiter circle: its distance from the centre is within this
+#: fraction of the announced radius (the autopilot's capture band; a UAV still flying to its
+#: circle is farther out and is predicted on a straight line, which is where it heads).
+LOITER_RADIUS_TOLERANCE = 0.5
+#: ... and its velocity is mostly tangential: the radial part is at most this share of its
+#: speed (a UAV crossing the circle to reach it is not circling yet).
+LOITER_MAX_RADIAL_SHARE = 0.5
+#: Sampling step of the distance along circular motion, seconds: at most this, and at most
+#: 1/32 of a lap. An excursion out of range shorter than a step can go unseen; it would cost
+#: less than one MAC frame's retries.
+LOITER_STEP_S = 0.25
+LOITER_STEPS_PER_LAP = 32
+#: Bisections that refine the first sampled exit (0.25 s / 2^14: 15 microseconds, far below
+#: anything a Hello period's prediction can tell; each costs two position evaluations).
+LOITER_BISECTIONS = 14
+
+
+@dataclass(frozen=True, slots=True)
+class LoiterCircle:
+    """Circular motion at constant speed: where a loitering node is predicted to fly.
+
+    Attributes:
+        centre: the announced circle's centre ``(x, y)``, metres.
+        radius: the node's distance from it now, metres (the circle through its position:
+            the prediction starts where the node is; the autopilot keeps it within
+            :data:`LOITER_RADIUS_TOLERANCE` of the announced radius).
+        omega: angular rate, rad/s; positive is counter-clockwise. ``|omega| = speed / radius``.
+        phase: the node's bearing from the centre now, radians (``atan2(dy, dx)``).
+    """
+
+    centre: Vec2
+    radius: float
+    omega: float
+    phase: float
+
+    def position(self, t: float) -> Vec2:
+        a = self.phase + self.omega * t
+        return (
+            self.centre[0] + self.radius * math.cos(a),
+            self.centre[1] + self.radius * math.sin(a),
+        )
+
+    def velocity(self, t: float) -> Vec2:
+        a = self.phase + self.omega * t
+        s = self.omega * self.radius
+        return (-s * math.sin(a), s * math.cos(a))
+
+    def positions(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a = self.phase + self.omega * t
+        return self.centre[0] + self.radius * np.cos(a), self.centre[1] + self.radius * np.sin(a)
+
+    @property
+    def lap_s(self) -> float:
+        return 2.0 * math.pi / abs(self.omega)
+
+
+def loiter_circle(
+    position: Vec2, velocity: Vec2, centre: Vec2 | None, loiter_radius: float
+) -> LoiterCircle | None:
+    """The circle a node announcing ``(centre, loiter_radius)`` is predicted on, or None to
+    predict it on a straight line: not loitering (``centre`` None or radius <= 0), not moving,
+    not on its circle (see :data:`LOITER_RADIUS_TOLERANCE`, :data:`LOITER_MAX_RADIAL_SHARE`),
+    or a non-finite input. The sense of rotation is that of its velocity about the centre."""
+    if centre is None or not loiter_radius > 0.0:
+        return None
+    values = (*position, *velocity, *centre, loiter_radius)
+    if not all(math.isfinite(x) for x in values):
+        return None
+    rx, ry = position[0] - centre[0], position[1] - centre[1]
+    dist = math.hypot(rx, ry)
+    speed = math.hypot(velocity[0], velocity[1])
+    if speed * speed <= REL_SPEED_SQ_EPS:
+        return None
+    if abs(dist - loiter_radius) > LOITER_RADIUS_TOLERANCE * loiter_radius:
+        return None
+    radial = (rx * velocity[0] + ry * velocity[1]) / dist
+    if abs(radial) > LOITER_MAX_RADIAL_SHARE * speed:
+        return None
+    ccw = rx * velocity[1] - ry * velocity[0] >= 0.0
+    omega = speed / dist if ccw else -speed / dist
+    return LoiterCircle(centre, dist, omega, math.atan2(ry, rx))
+
+
+def predict_motion(
+    position: Vec2, velocity: Vec2, centre: Vec2 | None, loiter_radius: float, dt: float
+) -> tuple[Vec2, Vec2]:
+    """Position and velocity ``dt`` seconds on: along the node's loiter circle if it flies one
+    (:func:`loiter_circle`), else on a straight line at constant velocity."""
+    circle = loiter_circle(position, velocity, centre, loiter_radius)
+    if circle is None:
+        return (position[0] + velocity[0] * dt, position[1] + velocity[1] * dt), velocity
+    return circle.position(dt), circle.velocity(dt)
+
+
+def velocity_at(
+    position: Vec2, velocity: Vec2, centre: Vec2 | None, loiter_radius: float, at: Vec2
+) -> Vec2:
+    """The velocity of a node seen at ``position`` with ``velocity`` once it is at ``at``:
+    on its loiter circle, its speed along the tangent at ``at`` in the same sense of
+    rotation; otherwise (or if ``at`` is off the circle) ``velocity`` unchanged."""
+    circle = loiter_circle(position, velocity, centre, loiter_radius)
+    if circle is None:
+        return velocity
+    rx, ry = at[0] - circle.centre[0], at[1] - circle.centre[1]
+    dist = math.hypot(rx, ry)
+    if not dist > 0.0 or abs(dist - loiter_radius) > LOITER_RADIUS_TOLERANCE * loiter_radius:
+        return velocity
+    speed = math.hypot(velocity[0], velocity[1])
+    k = speed / dist if circle.omega > 0 else -speed / dist
+    return (-ry * k, rx * k)
+
+
+def _sure_exit_s(circle: LoiterCircle, p: Vec2, v: Vec2, radius: float, cap: float) -> float:
+    """By this time a straight-line node is surely out of range of the circling one: it has
+    left the disc of radius ``radius + circle.radius`` about the centre (``cap`` if never)."""
+    return link_lifetime(circle.centre, (0.0, 0.0), p, v, radius + circle.radius, cap)
+
+
+def _sure_stay_s(circle: LoiterCircle, p: Vec2, v: Vec2, radius: float, cap: float) -> float:
+    """Until this time a straight-line node is surely in range of the circling one: it is
+    within ``radius - circle.radius`` of the centre (0 if it is not now)."""
+    inner = radius - circle.radius
+    if inner <= 0.0:
+        return 0.0
+    return link_lifetime(circle.centre, (0.0, 0.0), p, v, inner, cap)
+
+
+def llt_with_loiter(
+    p_i: Vec2,
+    v_i: Vec2,
+    p_j: Vec2,
+    v_j: Vec2,
+    radius: float,
+    cap: float = 300.0,
+    *,
+    centre_i: Vec2 | None = None,
+    loiter_radius_i: float = 0.0,
+    centre_j: Vec2 | None = None,
+    loiter_radius_j: float = 0.0,
+) -> float:
+    """Link lifetime, seconds, with loitering ends predicted along their circles.
+
+    Each end announces a loiter circle ``(centre, loiter_radius)`` or none (``centre``
+    None). An end on its circle (:func:`loiter_circle`) moves along it at its current speed,
+    in its current sense of rotation; any other end moves on a straight line. With no end on
+    a circle this is :func:`link_lifetime` exactly. Otherwise the LLT is the first time the
+    distance exceeds ``radius``: the distance is sampled every :data:`LOITER_STEP_S` (at most
+    1/32 of a lap) between two bounds and the first sampled exit is refined by bisection:
+
+    * lower bound: a straight-line end within ``radius - r`` of a circle's centre (``r``
+      the circle's radius) is in range whatever the phase; two circles with
+      ``|c_i - c_j| + r_i + r_j <= radius`` are in range for ever (``cap``);
+    * upper bound: a straight-line end farther than ``radius + r`` from the centre is out of
+      range whatever the phase; no exit found by then returns that time (``cap`` at most).
+
+    Like :func:`link_lifetime`: ends farther apart than ``radius`` give 0, the result lies in
+    ``[0, cap]``, and the value is symmetric in i and j.
+
+    Raises:
+        ValueError: if an input is not finite, ``radius <= 0`` or ``cap < 0``.
+    """
+    ci = loiter_circle(p_i, v_i, centre_i, loiter_radius_i)
+    cj = loiter_circle(p_j, v_j, centre_j, loiter_radius_j)
+    if ci is None and cj is None:
+        return link_lifetime(p_i, v_i, p_j, v_j, radius, cap)
+    values = (*p_i, *v_i, *p_j, *v_j, radius, cap)
+    if not all(math.isfinite(x) for x in values):
+        raise ValueError(f"llt_with_loiter: non-finite input {values}")
+    if radius <= 0.0 or cap < 0.0:
+        raise ValueError(f"llt_with_loiter: need radius > 0 and cap >= 0, got {radius}, {cap}")
+    r2 = radius * radius
+    if (p_i[0] - p_j[0]) ** 2 + (p_i[1] - p_j[1]) ** 2 > r2:
+        return 0.0
+    if ci is not None and cj is not None:
+        gap = math.hypot(ci.centre[0] - cj.centre[0], ci.centre[1] - cj.centre[1])
+        if gap + ci.radius + cj.radius <= radius:
+            return cap
+        lo, hi = 0.0, cap
+        step = min(LOITER_STEP_S, ci.lap_s / LOITER_STEPS_PER_LAP, cj.lap_s / LOITER_STEPS_PER_LAP)
+    else:
+        circle, p, v = (ci, p_j, v_j) if ci is not None else (cj, p_i, v_i)
+        assert circle is not None
+        lo = _sure_stay_s(circle, p, v, radius, cap)
+        hi = _sure_exit_s(circle, p, v, radius, cap)
+        if lo >= hi:
+            return min(lo, cap)
+        step = min(LOITER_STEP_S, circle.lap_s / LOITER_STEPS_PER_LAP)
+
+    def where(end: LoiterCircle | None, p: Vec2, v: Vec2, t: float) -> Vec2:
+        return end.position(t) if end is not None else (p[0] + v[0] * t, p[1] + v[1] * t)
+
+    def gap2(t: float) -> float:
+        a, b = where(ci, p_i, v_i, t), where(cj, p_j, v_j, t)
+        return (a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2
+
+    n = math.ceil((hi - lo) / step)
+    ts = np.minimum(lo + step * np.arange(n + 1, dtype=np.float64), hi)
+    if ci is not None:
+        xi, yi = ci.positions(ts)
+    else:
+        xi, yi = p_i[0] + v_i[0] * ts, p_i[1] + v_i[1] * ts
+    if cj is not None:
+        xj, yj = cj.positions(ts)
+    else:
+        xj, yj = p_j[0] + v_j[0] * ts, p_j[1] + v_j[1] * ts
+    out = (xi - xj) ** 2 + (yi - yj) ** 2 > r2
+    k = int(np.argmax(out))
+    if not out[k]:
+        return hi  # no exit seen before the bound (cap, or the sure exit)
+    if k == 0:
+        return lo  # cannot happen for lo > 0 (in range there); at t = 0 the check above held
+    a, b = float(ts[k - 1]), float(ts[k])
+    for _ in range(LOITER_BISECTIONS):
+        mid = 0.5 * (a + b)
+        if gap2(mid) > r2:
+            b = mid
+        else:
+            a = mid
+    return min(cap, max(0.0, a))
 
 
 @dataclass(frozen=True, slots=True)

@@ -5,13 +5,18 @@ Pure functions over a :class:`~uav_agent.routing.base.NodeView` and ``now``.
 
 Decisions:
 
-* A neighbour's position is its Hello position extrapolated to ``now`` along its Hello
-  velocity, from the time the Hello was heard. That is the straight-line motion the LLT
-  formula assumes anyway, so an LLT computed from a 2 s old Hello is the Hello-time LLT
-  aged by 2 s (own position and velocity come fresh from ``own_state``).
+* A neighbour's position is its Hello position extrapolated to ``now`` from the time the
+  Hello was heard: along its Hello velocity, or, for a neighbour announcing a loiter circle
+  it flies, along that circle (:func:`~uav_agent.routing.metrics.predict_motion`). That is
+  the motion the LLT assumes anyway, so an LLT computed from a 2 s old Hello is the
+  Hello-time LLT aged by 2 s (own position and velocity come fresh from ``own_state``).
+* LLTs are :func:`~uav_agent.routing.metrics.llt_with_loiter`: a loitering end (own
+  ``OwnState.loiter_centre``, a neighbour's ``Hello.loiter_centre``) is predicted along its
+  circle, any other on a straight line.
 * The LLT of the link an RREQ arrived on uses the RREQ's ``sender_position`` (the
   sender's position when it sent the copy, the freshest there is) and the sender's velocity
-  from its last Hello; a sender missing from the neighbour table has no known LLT.
+  from its last Hello (turned along its circle to that position if it loiters); a sender
+  missing from the neighbour table has no known LLT.
 * IL (``algorithms.md``): the distinct active links with an endpoint at this node or at a
   live neighbour: the node's own active peers plus the ``link_active`` entries of its
   neighbours' per-neighbour lists, capped at 255 (the Hello's u8).
@@ -37,7 +42,12 @@ from uav_agent.mesh.neighbours import NeighbourRecord
 from uav_agent.mesh.routing_packets import PipeLink, PipeNode
 from uav_agent.mobility.grid import Vec2
 from uav_agent.routing.base import NodeView, OwnState, RoutingParams
-from uav_agent.routing.metrics import link_lifetime
+from uav_agent.routing.metrics import (
+    link_lifetime,
+    llt_with_loiter,
+    predict_motion,
+    velocity_at,
+)
 
 MAX_ENTRIES = 255
 """Longest per-neighbour list / pipe list (u8 counts) and highest IL (u8)."""
@@ -59,26 +69,64 @@ def distance(a: Vec2, b: Vec2) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
-def neighbour_position(rec: NeighbourRecord, now: float) -> Vec2:
-    """The neighbour's Hello position carried forward to ``now`` on its Hello velocity."""
+def neighbour_motion(rec: NeighbourRecord, now: float) -> tuple[Vec2, Vec2]:
+    """The neighbour's Hello position and velocity carried forward to ``now``: along its
+    loiter circle if it announces one it flies, else on its Hello velocity."""
     h = rec.hello
     dt = max(0.0, now - rec.heard_at_s)
-    return (h.position[0] + h.velocity[0] * dt, h.position[1] + h.velocity[1] * dt)
+    if h.loiter_centre is None:
+        return (h.position[0] + h.velocity[0] * dt, h.position[1] + h.velocity[1] * dt), h.velocity
+    return predict_motion(h.position, h.velocity, h.loiter_centre, h.loiter_radius_m, dt)
 
 
-def safe_llt(p_i: Vec2, v_i: Vec2, p_j: Vec2, v_j: Vec2, params: RoutingParams) -> float:
-    """:func:`link_lifetime` with the routing parameters; 0 for inputs it rejects (a link
-    that cannot be assessed is treated as not lasting)."""
+def neighbour_position(rec: NeighbourRecord, now: float) -> Vec2:
+    """The neighbour's position carried forward to ``now`` (:func:`neighbour_motion`)."""
+    return neighbour_motion(rec, now)[0]
+
+
+def safe_llt(
+    p_i: Vec2,
+    v_i: Vec2,
+    p_j: Vec2,
+    v_j: Vec2,
+    params: RoutingParams,
+    loiter_i: tuple[Vec2 | None, float] = (None, 0.0),
+    loiter_j: tuple[Vec2 | None, float] = (None, 0.0),
+) -> float:
+    """:func:`~uav_agent.routing.metrics.llt_with_loiter` with the routing parameters
+    (``loiter_*``: each end's announced circle, centre and radius); 0 for inputs it rejects
+    (a link that cannot be assessed is treated as not lasting)."""
     try:
-        return link_lifetime(p_i, v_i, p_j, v_j, params.radio_range_m, params.llt_cap_s)
+        if loiter_i[0] is None and loiter_j[0] is None:  # the common case, without the detour
+            return link_lifetime(p_i, v_i, p_j, v_j, params.radio_range_m, params.llt_cap_s)
+        return llt_with_loiter(
+            p_i,
+            v_i,
+            p_j,
+            v_j,
+            params.radio_range_m,
+            params.llt_cap_s,
+            centre_i=loiter_i[0],
+            loiter_radius_i=loiter_i[1],
+            centre_j=loiter_j[0],
+            loiter_radius_j=loiter_j[1],
+        )
     except ValueError:
         return 0.0
 
 
 def llt_to(own: OwnState, rec: NeighbourRecord, now: float, params: RoutingParams) -> float:
     """LLT of the link from this node to a neighbour, now."""
+    h = rec.hello
+    position, velocity = neighbour_motion(rec, now)
     return safe_llt(
-        own.position, own.velocity, neighbour_position(rec, now), rec.hello.velocity, params
+        own.position,
+        own.velocity,
+        position,
+        velocity,
+        params,
+        (own.loiter_centre, own.loiter_radius_m),
+        (h.loiter_centre, h.loiter_radius_m),
     )
 
 
@@ -86,7 +134,21 @@ def arrival_llt(
     own: OwnState, sender_position: Vec2, rec: NeighbourRecord, params: RoutingParams
 ) -> float:
     """LLT of the link an RREQ arrived on (the sender's fresh position, Hello velocity)."""
-    return safe_llt(own.position, own.velocity, sender_position, rec.hello.velocity, params)
+    h = rec.hello
+    velocity = h.velocity
+    if h.loiter_centre is not None:
+        velocity = velocity_at(
+            h.position, h.velocity, h.loiter_centre, h.loiter_radius_m, sender_position
+        )
+    return safe_llt(
+        own.position,
+        own.velocity,
+        sender_position,
+        velocity,
+        params,
+        (own.loiter_centre, own.loiter_radius_m),
+        (h.loiter_centre, h.loiter_radius_m),
+    )
 
 
 def _key(a: int, b: int) -> tuple[int, int]:

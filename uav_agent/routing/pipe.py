@@ -3,11 +3,16 @@ choice, the pipe around the active route, proactive switching, energy awareness.
 
 Discovery:
 
-* A UAV rebroadcasts an RREQ copy only if it is strictly closer to the BS
-  (``params.bs_position``) than the node it heard the copy from (``Rreq.sender_position``),
-  the link the copy arrived on has ``LLT > TTL`` (computed from the copy's sender position
-  and the sender's Hello velocity; a sender missing from the neighbour table is not
-  forwarded), and its own energy is ``> En_th``. A node without telemetry forwards nothing.
+* A UAV rebroadcasts an RREQ copy only if it is less than ``rreq_distance_slack_m``
+  (250 m) farther from the BS (``params.bs_position``) than the node it heard the copy from
+  (``Rreq.sender_position``; slack 0 is the strictly-closer rule), the link the copy
+  arrived on has ``LLT > TTL`` (computed from the copy's sender position and the sender's
+  Hello velocity; a sender missing from the neighbour table is not forwarded), and its own
+  energy is ``> En_th``. A node without telemetry forwards nothing. The slack
+  (``algorithms.md``, revised 2026-12-18: the strictly-closer rule refused a quarter of the
+  time a path existed) lets a copy go round a gap in the swarm that no strictly closer node
+  bridges; paths never repeat a node and each node forwards at most ``rreq_copies``
+  copies, so the looser rule cannot loop or storm; ``net_diameter_hops`` bounds the length.
 * Several copies must reach the BS, so suppression is per path: a node forwards each copy
   whose path it has not forwarded yet, at most ``rreq_copies`` (3) per (origin, rreq id);
   copies it refuses do not count. Each forwarder adds its IL to IL_R and takes the min of
@@ -36,10 +41,17 @@ Maintenance:
   eq. 2 (reason ``lifetime``) or eq. 3 (``energy``), or the pruned pipe holds a shorter
   route (``shorter``), it searches every route of the pruned pipe with ``HC <= HC_min +
   hc_slack`` and, if the least-cost one differs, switches (``route_switch``, a new
-  RouteSetup; not a break). Decision: when the pipe holds no admissible route, the route is
-  over: ``route_break`` reason ``no_valid_route`` and a new discovery; except for a route
-  that was already inadmissible when chosen (the fallback above), which is kept until it
-  breaks, so that a pipe with nothing better does not trigger a discovery every period.
+  RouteSetup; not a break). When the pipe holds no admissible route, a new discovery
+  starts while the route keeps carrying the flow (make before break, ``algorithms.md``,
+  "Route maintenance"): ``rediscovery`` {flow, route, reason} is recorded, the flow goes to
+  REDISCOVERING (then RECOLLECTING); when the window closes, the chosen route replaces the
+  old one as a ``route_switch`` reason ``rediscovery`` (nothing recorded if it is the
+  same route). A link break or RERR on the old route meanwhile records ``route_break`` and
+  the discovery runs on without a route; a rediscovery given up (``discovery_failed``)
+  leaves the flow ACTIVE on its route, and the next Notify_Source re-check starts another
+  if it still fails. A route that was already inadmissible when chosen (the fallback
+  above) is kept until it breaks, so that a pipe with nothing better does not trigger a
+  discovery every period.
 * A link break at the source's next hop (``link``) or a RERR (``rerr``, or ``energy``
   from a node leaving) records ``route_break``; the source then first tries a route in its
   last known pipe without the broken link (or the leaving node): found, it is set up and
@@ -67,6 +79,11 @@ State table: :data:`~uav_agent.routing.flow.PIPE_TRANSITIONS`::
     ACTIVE       LINK_BREAK / RERR    -> break_and_repair    -> ACTIVE (NO_ROUTE if none)
     ACTIVE       NOTIFY_TIMEOUT       -> break_and_discover  -> DISCOVERING
     ACTIVE       NO_ROUTE             -> start_discovery     -> DISCOVERING
+    ACTIVE       REDISCOVER           -> start_rediscovery   -> REDISCOVERING (route kept)
+    REDISCOVERING  RREP / TIMEOUT / GIVE_UP  as DISCOVERING, into RECOLLECTING / ACTIVE
+    RECOLLECTING   RREP / WINDOW_END         as COLLECTING (the window's pick: a switch)
+    RE*            NOTIFY             -> keep_notify         (the pipe a repair searches)
+    RE*            LINK_BREAK / RERR  -> drop_route          -> DISCOVERING / COLLECTING
 """
 
 from __future__ import annotations
@@ -80,7 +97,7 @@ import numpy as np
 
 from uav_agent.mesh.hello import NeighbourEntry
 from uav_agent.mesh.routing_packets import NotifySource, RouteSetup, Rrep, Rreq
-from uav_agent.routing.base import FlowState, NodeView, RoutingParams
+from uav_agent.routing.base import ROUTED_STATES, NodeView, RoutingParams
 from uav_agent.routing.flow import (
     PIPE_TRANSITIONS,
     Action,
@@ -141,6 +158,10 @@ class PipeRouting(ReactiveRouting):
             Action.CHOOSE_ROUTE: self._choose_route,
             Action.RECHECK_ROUTE: self._recheck_route,
             Action.BREAK_AND_REPAIR: self._break_and_repair,
+            Action.START_REDISCOVERY: self._start_rediscovery,
+            Action.FAIL_REDISCOVERY: self._fail_rediscovery,
+            Action.KEEP_NOTIFY: self._keep_notify,
+            Action.DROP_ROUTE: self._drop_route,
         }
 
     def _active_deadline(self, now: float) -> float:
@@ -177,7 +198,8 @@ class PipeRouting(ReactiveRouting):
             self.counters["rreq_low_energy"] += 1
             return
         bs_pos = self.params.bs_position
-        if distance(own.position, bs_pos) >= distance(p.sender_position, bs_pos):
+        slack = self.params.rreq_distance_slack_m
+        if distance(own.position, bs_pos) >= distance(p.sender_position, bs_pos) + slack:
             self.counters["rreq_not_closer"] += 1
             return
         rec = self.node.neighbours.get(prev_hop, now)
@@ -258,6 +280,15 @@ class PipeRouting(ReactiveRouting):
                 ],
             },
         )
+        if flow.route is not None:  # make before break: the old route carried the flow
+            flow.candidates = {}
+            flow.deadline_s = self._active_deadline(now)
+            if chosen.nodes == flow.route:
+                flow.admissible = admissible
+                return
+            flow.notify = None
+            self._switch(now, flow, chosen.nodes, "rediscovery", admissible)
+            return
         flow.notify = None  # a new pipe forms around the new route
         self._set_up(now, flow, chosen.nodes, "discovery", admissible)
 
@@ -273,12 +304,19 @@ class PipeRouting(ReactiveRouting):
         self._activate(now, flow, route, setup_id, how, admissible)
         self._send(RouteSetup(flow.flow_id, self.me, setup_id, route), route[1])
 
-    def _switch(self, now: float, flow: SourceFlow, route: tuple[int, ...], reason: str) -> None:
+    def _switch(
+        self,
+        now: float,
+        flow: SourceFlow,
+        route: tuple[int, ...],
+        reason: str,
+        admissible: bool = True,
+    ) -> None:
         old = flow.route or ()
         setup_id = self._next_setup_id(flow)
         flow.route = route
         flow.route_id = setup_id
-        flow.admissible = True
+        flow.admissible = admissible
         self._record(
             now,
             "route_switch",
@@ -324,13 +362,31 @@ class PipeRouting(ReactiveRouting):
         chosen, _ = best_route(admissible, self.me, self.bs, cost, self.params.max_pipe_routes)
         if chosen is None:
             if flow.admissible:
-                self._record_break(now, flow, "no_valid_route")
-                self._fire(now, flow, FlowEvent.NO_ROUTE)
+                # Make before break: discover anew, the route carrying the flow meanwhile.
+                self._fire(now, flow, FlowEvent.REDISCOVER, Trigger(reason=reason))
             return
         if chosen.nodes != route:
             self._switch(now, flow, chosen.nodes, reason)
         else:
             flow.admissible = True
+
+    def _start_rediscovery(self, now: float, flow: SourceFlow, trigger: Trigger) -> None:
+        details = {"flow": flow.flow_id, "route": list(flow.route or ()), "reason": trigger.reason}
+        self._record(now, "rediscovery", details)
+        self._begin_discovery(now, flow)
+
+    def _fail_rediscovery(self, now: float, flow: SourceFlow, trigger: Trigger) -> None:
+        self._record(now, "discovery_failed", {"flow": flow.flow_id})
+        flow.deadline_s = self._active_deadline(now)
+
+    def _keep_notify(self, now: float, flow: SourceFlow, trigger: Trigger) -> None:
+        flow.notify = trigger.notify  # the freshest pipe, should the old route break
+
+    def _drop_route(self, now: float, flow: SourceFlow, trigger: Trigger) -> None:
+        # The old route failed a unicast: gone. The running discovery (or RREP window)
+        # goes on, with its deadline, and brings the next route.
+        self._record_break(now, flow, trigger.reason or "link")
+        self._route_changed(now)
 
     def _break_and_repair(self, now: float, flow: SourceFlow, trigger: Trigger) -> None:
         self._record_break(now, flow, trigger.reason or "link")
@@ -389,7 +445,7 @@ class PipeRouting(ReactiveRouting):
             return
         if p.source_id == self.me:
             flow = self.sources.get(p.source_id)
-            if flow is None or (flow.state == FlowState.ACTIVE and flow.route != route):
+            if flow is None or (flow.state in ROUTED_STATES and flow.route != route):
                 self.counters["notify_stale"] += 1
                 return
             if sender is not None and sender != route[1]:
@@ -428,7 +484,7 @@ class PipeRouting(ReactiveRouting):
         """Whether this UAV carries a flow (as source with a route, or as a hop)."""
         if self.node.is_bs:
             return False
-        if any(f.state == FlowState.ACTIVE for f in self.sources.values()):
+        if any(f.state in ROUTED_STATES for f in self.sources.values()):
             return True
         return any(e.is_relay_hop for e in self.table.live(now))
 

@@ -29,6 +29,14 @@ Shared decisions (each scheme's module lists its own):
 * ``flow_started`` is the node's record (it starts the CBR source, then ``start_flow``);
   the routing does not repeat it.
 * A deadline within :data:`TIME_EPS_S` after ``now`` is handled as due.
+* Discovery timing is RFC 3561's (6.3): an RREP is awaited ``NET_TRAVERSAL_TIME x
+  2^attempt`` after attempt ``attempt`` (1.2, 2.4, 4.8 s with the defaults), a discovery
+  is given up after ``rreq_retries`` retries, and a new one starts after
+  ``discovery_holdoff_s`` (0: at once). An RREQ travels at most ``net_diameter_hops`` hops.
+* A source has a route in every state of
+  :data:`~uav_agent.routing.base.ROUTED_STATES` (ACTIVE, and Pipe's REDISCOVERING and
+  RECOLLECTING: make before break); it forwards its data and takes RERRs and link breaks
+  for that route in all of them.
 * The RREQ a source sends starts with its own IL and energy and RLT = ``llt_cap_s`` (no link
   yet); ``hop_count`` starts at 0 and each forwarder adds 1, so the BS sees
   ``hop_count + 1 = len(path)`` hops. A source without telemetry cannot fill in its
@@ -57,6 +65,7 @@ from uav_agent.mesh.routing_packets import (
     Rreq,
 )
 from uav_agent.routing.base import (
+    ROUTED_STATES,
     FlowState,
     NodeView,
     OwnState,
@@ -190,13 +199,17 @@ class ReactiveRouting(RoutingScheme):
     # --- discovery (AODV and Pipe alike) ----------------------------------------------------
 
     def _start_discovery(self, now: float, flow: SourceFlow, trigger: Trigger) -> None:
+        flow.route = None
+        self._route_changed(now)
+        self._begin_discovery(now, flow)
+
+    def _begin_discovery(self, now: float, flow: SourceFlow) -> None:
+        """A new discovery's first RREQ (the flow's route, if any, is left alone)."""
         flow.attempt = 0
         flow.rreq_ids = set()
         flow.candidates = {}
-        flow.route = None
-        self._route_changed(now)
         self._send_rreq(now, flow)
-        flow.deadline_s = now + self.params.discovery_timeout_s
+        flow.deadline_s = now + self.params.rrep_wait_s(0)
 
     def _retry_discovery(self, now: float, flow: SourceFlow, trigger: Trigger) -> None:
         if flow.attempt >= self.params.rreq_retries:
@@ -205,12 +218,18 @@ class ReactiveRouting(RoutingScheme):
             return
         flow.attempt += 1
         self._send_rreq(now, flow)
-        # RFC 3561 binary exponential backoff: the wait doubles with every retry.
-        flow.deadline_s = now + self.params.discovery_timeout_s * 2.0**flow.attempt
+        # RFC 3561 6.3 binary exponential backoff: NET_TRAVERSAL_TIME x 2^attempt.
+        flow.deadline_s = now + self.params.rrep_wait_s(flow.attempt)
 
     def _fail_discovery(self, now: float, flow: SourceFlow, trigger: Trigger) -> None:
         self._record(now, "discovery_failed", {"flow": flow.flow_id})
-        flow.deadline_s = now + self.params.retry_backoff_s
+        holdoff = self.params.discovery_holdoff_s
+        if holdoff > 0.0:
+            flow.deadline_s = now + holdoff
+            return
+        # RFC 3561 has no hold-off: a source with data to send (a continuous flow always
+        # has) starts a new discovery at once, from the first wait again.
+        self._fire(now, flow, FlowEvent.BACKOFF_END, trigger)
 
     def _send_rreq(self, now: float, flow: SourceFlow) -> None:
         rreq_id = flow.next_rreq_id
@@ -342,7 +361,10 @@ class ReactiveRouting(RoutingScheme):
         self, now: float, p: Rreq, own: OwnState, arrival_llt_s: float | None
     ) -> Rreq | None:
         """The copy this node rebroadcasts (metrics accumulated, itself appended)."""
-        if len(p.path) >= MAX_IDS or p.hop_count >= HOP_COUNT_MAX:
+        # RFC 3561: an RREQ travels at most NET_DIAMETER hops; the route it would give
+        # (this node appended, then the BS) has len(path) + 1 hops.
+        too_long = len(p.path) + 1 > self.params.net_diameter_hops
+        if too_long or len(p.path) >= MAX_IDS or p.hop_count >= HOP_COUNT_MAX:
             self.counters["rreq_too_long"] += 1
             return None
         rlt = p.rlt_s if arrival_llt_s is None else min(p.rlt_s, clamp_llt(arrival_llt_s))
@@ -458,7 +480,7 @@ class ReactiveRouting(RoutingScheme):
             flow = self.sources.get(fe.flow_id)
             if flow is not None:
                 route = flow.route
-                if flow.state == FlowState.ACTIVE:
+                if flow.state in ROUTED_STATES:
                     if (
                         route is None
                         or route[1] != sender
@@ -491,7 +513,7 @@ class ReactiveRouting(RoutingScheme):
         for flow_id in sorted(self.sources):
             flow = self.sources[flow_id]
             route = flow.route
-            if flow.state != FlowState.ACTIVE:
+            if flow.state not in ROUTED_STATES:
                 self._fire(now, flow, FlowEvent.LINK_BREAK, Trigger(reason="link"))
             elif route is not None and route[1] == neighbour:
                 cut = frozenset({link_key(self.me, neighbour)})
@@ -551,7 +573,7 @@ class ReactiveRouting(RoutingScheme):
     def next_hop(self, now: float, flow_id: int) -> int | None:
         flow = self.sources.get(flow_id)
         if flow is not None:
-            if flow.state == FlowState.ACTIVE and flow.route is not None:
+            if flow.state in ROUTED_STATES and flow.route is not None:
                 return flow.route[1]
             return None
         if self.node.is_bs:
@@ -565,12 +587,12 @@ class ReactiveRouting(RoutingScheme):
 
     def active_route(self, flow_id: int) -> tuple[int, ...] | None:
         flow = self.sources.get(flow_id)
-        if flow is None or flow.state != FlowState.ACTIVE:
+        if flow is None or flow.state not in ROUTED_STATES:
             return None
         return flow.route
 
     def on_route(self, now: float) -> bool:
-        if any(f.state == FlowState.ACTIVE for f in self.sources.values()):
+        if any(f.state in ROUTED_STATES for f in self.sources.values()):
             return True
         return bool(self.table.live(now))
 

@@ -1,69 +1,333 @@
-"""Relay: AODV's shortest route, whose intermediate nodes stop covering and loiter.
+"""Relay: AODV's shortest route over links that survive loitering; its nodes become relays.
 
-Discovery, RERR and rediscovery are AODV's (:mod:`.aodv`). Every node that forwards an RREP
-for a flow (not the source, not the BS) becomes a relay of that flow: its relay point is
-the centre of the grid cell it is in at that moment, and ``relay_point(now)`` tells the
-mobility layer to loiter there.
+The paper: relays fly "a nearly circular trajectory within or around their current grid
+cell to maintain the established route. Thus, a stable and permanent route ... When a relay
+node fails, the above process is repeated". Discovery, RERR and rediscovery are AODV's
+(:mod:`.aodv`); this module adds three things.
+
+* **Links that survive loitering.** A node accepts an RREQ copy only if the link it came on
+  stays in range while both ends loiter: with each end's circle centre ``c`` and *reach*
+  ``rho`` (the farthest the plane gets from ``c``), ``|c_i - c_j| + rho_i + rho_j <= R -
+  link_margin_m`` (the largest distance between two points of the two discs). A copy that
+  fails is dropped before duplicate suppression, so a later copy over a shorter link can
+  still be the first the node forwards: the first RREP is then the shortest route over such
+  links. The BS applies the test too (its reach is 0). An end's circle: the BS its fixed
+  position; a node announcing a loiter circle in its Hello (a target UAV, a relay) that
+  circle; the source before its Hello says so (it has just found its target) its position
+  at ``source_radius_m`` (it circles the centre of its cell: at most 71 m off, which the
+  margin mostly covers); any other node would loiter at the position it
+  forwarded the RREQ from (the RREQ's ``sender_position``; for itself, its own position) at
+  the steady radius for its speed. A previous hop missing from the neighbour table cannot
+  be vouched for: dropped.
+* **Relays loiter at their own position**, at the smallest radius the plane holds steadily
+  (:func:`steady_radius_m`). The point is the position the node had when it forwarded the
+  RREQ its route was built from, the one the link test used, so the test holds exactly; a
+  node already relaying (another flow) keeps its circle, which its test used.
+* **The role lasts until a relay fails.** Route-table events do not end it: a RERR, a
+  link-layer break or the entry's lapse drop the entry (AODV) but the node keeps circling,
+  so that the source's new discovery finds the same chain still standing. A role ends
+  (``relay_off`` with its ``reason``) only when
+
+  - ``relay_lost``: the role's upstream or downstream neighbour is no longer heard (its
+    Hellos stopped: it failed) -- a node can see a failure next to it, not beyond;
+  - ``idle``: ``hold_s`` passed without the flow's data through this node: the source set
+    up a new route without it (a relay further along failed), or has found none for that
+    long;
+  - ``energy``: own energy at or below En_th; the node also drops its entries and sends a
+    RERR with the energy flag upstream, so the source rediscovers at once. Nodes at or
+    below En_th forward no RREQ (they would be relays about to leave).
 
 Decisions:
 
-* The role lasts as long as the node's entry for the flow: it ends (``relay_off``) when the
-  entry is removed, i.e. the link to the next hop breaks (the RERR goes upstream), a RERR
-  comes from downstream, or ``route_timeout_s`` passes without the flow's traffic (the
-  source moved to another route).
-* A node forwarding a new RREP of a flow it already relays keeps its role; if it is in
-  another cell by then, the point moves (``relay_off`` of the old point, ``relay_on`` of
-  the new).
-* A node relaying several flows loiters at the point of the lowest flow id.
-* A node without telemetry at RREP time cannot tell its cell: it forwards the RREP but
-  takes no relay role.
+* Each flow's role is separate (``relay_on`` / ``relay_off`` per flow); the circle is set
+  when the node takes its first role and kept while it holds any.
+* A node without telemetry cannot tell where it is: it forwards no RREQ (AODV already) and
+  takes no role.
+* Why reach and not the radius: a plane told to circle the point it is at first flies out
+  of the circle and turns back; fw_sim's L1 loiter (bank 60 deg, roll rate 90 deg/s, dt
+  0.2 s) gets up to 80 m from the point at 20 m/s with r = 50 m, 198 m at 40 m/s with
+  r = 104 m, i.e. up to ``max(r, 2 r_min)`` plus 1.6 s of flight at speeds of 15-40 m/s
+  (:func:`loiter_reach_m`; docs/routing.md has the table).
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
+from uav_agent.mesh.routing_packets import Rreq
 from uav_agent.mobility.grid import Vec2
 from uav_agent.routing.aodv import AodvRouting
-from uav_agent.routing.base import NodeView, RoutingParams
+from uav_agent.routing.base import NodeView, OwnState, RoutingParams
+from uav_agent.routing.reactive import TIME_EPS_S
+from uav_agent.routing.rerr import FlowError, make_rerrs
 from uav_agent.routing.table import RouteEntry
+
+GRAVITY_MPS2 = 9.80665
+
+
+@dataclass(frozen=True, slots=True)
+class RelayParams:
+    """What the Relay scheme needs beyond AODV's parameters (scenario ``routing.relay_*``)."""
+
+    max_bank_deg: float = 60.0
+    """The planes' bank limit (the scenario's ``swarm.max_bank_deg``)."""
+    radius_factor: float = 1.1
+    """Steady loiter radius = this x the tightest turn v^2 / (g tan bank) (the spec: about
+    1.1; fw_sim holds 1.1 r_min to 0.05 m from 30 m/s up; below that the floor applies)."""
+    min_radius_cells: float = 0.5
+    """... and at least this many cells (the spec: half a cell; fw_sim at 20 m/s, bank 60
+    deg, holds 35 m to 1 m and 50 m to 0.02 m, but not 26 m, off by 12 m)."""
+    settle_lag_s: float = 1.6
+    """A plane told to loiter around the point it is at gets up to ``max(r, 2 r_min)`` plus
+    this much flight from it while joining the circle (roll-in and L1 lag; fw_sim: 0.2-1.5 s
+    at 15-40 m/s)."""
+    link_margin_m: float = 50.0
+    """A loitering link must be this much shorter than R: a neighbour's announced circle may
+    be up to a Hello period old, and the plane's circle is not exact."""
+    source_radius_m: float = 100.0
+    """The radius a target UAV circles its target's cell centre at (``swarm.loiter_radius_m``):
+    the source's circle before its Hello announces it (its RREQ goes out on discovery)."""
+    hold_s: float = 30.0
+    """A role lapses after this long without its flow's data through the node."""
+    check_period_s: float = 1.0
+    """How often a relay checks its route neighbours, its traffic and its energy."""
+
+
+def min_turn_radius_m(speed_mps: float, max_bank_deg: float) -> float:
+    """The tightest coordinated turn, v^2 / (g tan bank), metres."""
+    return speed_mps * speed_mps / (GRAVITY_MPS2 * math.tan(math.radians(max_bank_deg)))
+
+
+def steady_radius_m(speed_mps: float, relay: RelayParams, cell_m: float) -> float:
+    """The smallest loiter radius the plane holds steadily at this speed, metres."""
+    tight = relay.radius_factor * min_turn_radius_m(speed_mps, relay.max_bank_deg)
+    return max(tight, relay.min_radius_cells * cell_m)
+
+
+def loiter_reach_m(radius_m: float, speed_mps: float, relay: RelayParams) -> float:
+    """The farthest a plane loitering at ``radius_m`` gets from the circle's centre, the
+    join from anywhere inside the circle included, metres."""
+    turn = min_turn_radius_m(speed_mps, relay.max_bank_deg)
+    return max(radius_m, 2.0 * turn) + relay.settle_lag_s * speed_mps
+
+
+def link_survives_loiter(
+    centre_a: Vec2, reach_a: float, centre_b: Vec2, reach_b: float, limit_m: float
+) -> bool:
+    """Whether two planes, each within its reach of its centre, stay within ``limit_m``:
+    the farthest two points of the discs are ``|c_a - c_b| + reach_a + reach_b`` apart."""
+    d = math.hypot(centre_a[0] - centre_b[0], centre_a[1] - centre_b[1])
+    return d + reach_a + reach_b <= limit_m
+
+
+@dataclass(slots=True)
+class RelayRole:
+    """One flow's relay role at this node."""
+
+    prev_hop: int
+    next_hop: int
+    last_traffic_s: float
 
 
 class RelayRouting(AodvRouting):
-    """Relay at one node."""
+    """Relay at one node (the BS included: it applies the link test to the last hop)."""
 
-    def __init__(self, node: NodeView, params: RoutingParams, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        node: NodeView,
+        params: RoutingParams,
+        rng: np.random.Generator,
+        relay: RelayParams | None = None,
+    ) -> None:
         super().__init__(node, params, rng)
-        self._relay_points: dict[int, Vec2] = {}
-        """flow -> where this node loiters for it."""
+        self.relay = relay if relay is not None else RelayParams()
+        self._roles: dict[int, RelayRole] = {}
+        """flow -> this node's role for it."""
+        self._circle: tuple[Vec2, float] | None = None
+        """Centre and radius this node circles while it holds any role."""
+        self._rreq_points: dict[tuple[int, int], tuple[Vec2, float]] = {}
+        """(origin, rreq id) -> where this node was when it forwarded that RREQ, and when
+        (insertion order is time order; pruned after ``rreq_cache_s``)."""
+        self._next_check = math.inf
+
+    # --- what the agent reads ---------------------------------------------------------------
 
     def relay_point(self, now: float) -> Vec2 | None:
-        points = self._relay_points
-        return points[min(points)] if points else None
+        circle = self._circle
+        return None if circle is None else circle[0]
+
+    def relay_circle(self, now: float) -> tuple[Vec2, float] | None:
+        """Centre and radius of the circle this node must fly as a relay, or None."""
+        return self._circle
+
+    def relay_flows(self) -> tuple[int, ...]:
+        """The flows this node relays now."""
+        return tuple(sorted(self._roles))
+
+    # --- the link test ------------------------------------------------------------------------
+
+    def _own_circle(self, own: OwnState) -> tuple[Vec2, float]:
+        """Own centre and reach if this node were (or is) a relay of this route."""
+        speed = math.hypot(*own.velocity)
+        if self.node.is_bs:
+            return (self.params.bs_position, 0.0)
+        if self._circle is not None:
+            centre, radius = self._circle
+        elif own.loiter_centre is not None and own.loiter_radius_m > 0.0:
+            centre, radius = own.loiter_centre, own.loiter_radius_m
+        else:
+            centre = own.position
+            radius = steady_radius_m(speed, self.relay, self.params.grid.cell_m)
+        return (centre, loiter_reach_m(radius, speed, self.relay))
+
+    def _prev_circle(self, now: float, prev_hop: int, p: Rreq) -> tuple[Vec2, float] | None:
+        """The previous hop's centre and reach, or None if it is not a live neighbour."""
+        rec = self.node.neighbours.get(prev_hop, now)
+        if rec is None:
+            return None
+        hello = rec.hello
+        speed = math.hypot(*hello.velocity)
+        if hello.loiter_centre is not None and hello.loiter_radius_m > 0.0:
+            centre, radius = hello.loiter_centre, hello.loiter_radius_m
+        elif prev_hop == p.origin_id:
+            # The source has just found its target and circles it (its Hello may not say so
+            # yet), about where it is: the centre of its cell, at most 71 m off, less margin.
+            centre = p.sender_position
+            radius = self.relay.source_radius_m
+        else:
+            centre = p.sender_position
+            radius = steady_radius_m(speed, self.relay, self.params.grid.cell_m)
+        return (centre, loiter_reach_m(radius, speed, self.relay))
+
+    def _loiter_link_ok(self, now: float, prev_hop: int, p: Rreq, own: OwnState) -> bool:
+        theirs = self._prev_circle(now, prev_hop, p)
+        if theirs is None:
+            self.counters["rreq_unknown_prev_hop"] += 1
+            return False
+        mine = self._own_circle(own)
+        limit = self.params.radio_range_m - self.relay.link_margin_m
+        if not link_survives_loiter(mine[0], mine[1], theirs[0], theirs[1], limit):
+            self.counters["rreq_loiter_link"] += 1
+            return False
+        return True
+
+    def _on_rreq(self, now: float, sender: int | None, p: Rreq) -> None:
+        prev_hop = self._rreq_prev_hop(sender, p)
+        if prev_hop is None:
+            return
+        own = self.node.own_state()
+        if own is not None:
+            if not self.node.is_bs and own.energy_pct <= self.params.cost.en_th_pct:
+                self.counters["rreq_low_energy"] += 1
+                return
+            if not self._loiter_link_ok(now, prev_hop, p, own):
+                return
+            if not self.node.is_bs:
+                self._remember_rreq_point(now, (p.origin_id, p.rreq_id), own.position)
+        super()._on_rreq(now, sender, p)
+
+    def _remember_rreq_point(self, now: float, key: tuple[int, int], position: Vec2) -> None:
+        points = self._rreq_points
+        horizon = now - self.params.rreq_cache_s
+        while points:
+            oldest = next(iter(points))
+            if points[oldest][1] > horizon:
+                break
+            del points[oldest]
+        # The first copy that passes the test is the one AODV forwards (later ones are
+        # duplicates): its position is the one the route's links were tested from.
+        points.setdefault(key, (position, now))
+
+    # --- taking and keeping the role ------------------------------------------------------------
 
     def _entry_installed(self, now: float, entry: RouteEntry, old: RouteEntry | None) -> None:
         super()._entry_installed(now, entry, old)
-        if not entry.is_relay_hop:
+        if not entry.is_relay_hop or entry.next_hop is None or entry.prev_hop is None:
             return
         own = self.node.own_state()
         if own is None:
             self.counters["relay_without_telemetry"] += 1
             return
-        grid = self.params.grid
-        point = grid.cell_centre(*grid.cell_of(*own.position))
-        held = self._relay_points.get(entry.flow_id)
-        if held == point:
+        if self._circle is None and own.loiter_centre is not None and own.loiter_radius_m > 0:
+            # Already circling for another reason (a target UAV on another flow's route): it
+            # keeps that circle, which its link test used; the agent keeps its own role.
+            self._circle = (own.loiter_centre, own.loiter_radius_m)
+        elif self._circle is None:
+            point = self._rreq_points.get((entry.flow_id, entry.route_id))
+            centre = own.position if point is None else point[0]
+            speed = math.hypot(*own.velocity)
+            self._circle = (centre, steady_radius_m(speed, self.relay, self.params.grid.cell_m))
+        role = self._roles.get(entry.flow_id)
+        if role is None:
+            self._roles[entry.flow_id] = RelayRole(entry.prev_hop, entry.next_hop, now)
+            centre, radius = self._circle
+            self._record(
+                now,
+                "relay_on",
+                {"flow": entry.flow_id, "point": [centre[0], centre[1]], "radius": radius},
+            )
+        else:  # a new route of the flow through this node: same role, maybe new neighbours
+            role.prev_hop, role.next_hop, role.last_traffic_s = entry.prev_hop, entry.next_hop, now
+        if self._next_check == math.inf:
+            self._next_check = now + self.relay.check_period_s
+
+    def on_data(self, now: float, flow_id: int, sender: int) -> None:
+        super().on_data(now, flow_id, sender)
+        role = self._roles.get(flow_id)
+        if role is not None:
+            role.last_traffic_s = now
+
+    def _extra_deadline(self) -> float:
+        return min(super()._extra_deadline(), self._next_check)
+
+    def _handle_extra_timers(self, now: float) -> None:
+        super()._handle_extra_timers(now)
+        if self._next_check > now + TIME_EPS_S:
             return
-        if held is not None:
-            self._record_relay(now, "relay_off", entry.flow_id, held)
-        self._relay_points[entry.flow_id] = point
-        self._record_relay(now, "relay_on", entry.flow_id, point)
+        self._check_roles(now)
+        self._next_check = now + self.relay.check_period_s if self._roles else math.inf
 
-    def _entry_removed(self, now: float, entry: RouteEntry, why: str) -> None:
-        super()._entry_removed(now, entry, why)
-        point = self._relay_points.pop(entry.flow_id, None)
-        if point is not None:
-            self._record_relay(now, "relay_off", entry.flow_id, point)
+    def _check_roles(self, now: float) -> None:
+        own = self.node.own_state()
+        if own is not None and own.energy_pct <= self.params.cost.en_th_pct:
+            self._leave_for_energy(now)
+            return
+        neighbours = self.node.neighbours
+        for flow_id in sorted(self._roles):
+            role = self._roles[flow_id]
+            lost = any(
+                hop != self.bs and neighbours.get(hop, now) is None
+                for hop in (role.prev_hop, role.next_hop)
+            )
+            if lost:
+                self._release(now, flow_id, "relay_lost")
+            elif now - role.last_traffic_s >= self.relay.hold_s - TIME_EPS_S:
+                self._release(now, flow_id, "idle")
 
-    def _record_relay(self, now: float, kind: str, flow_id: int, point: Vec2) -> None:
-        self._record(now, kind, {"flow": flow_id, "point": [point[0], point[1]]})
+    def _leave_for_energy(self, now: float) -> None:
+        """Low energy: leave every role and tell each flow's upstream (RERR, energy flag)."""
+        upstream: dict[int, list[FlowError]] = {}
+        for flow_id in sorted(self._roles):
+            entry = self.table.get(flow_id, now)
+            if entry is not None and entry.prev_hop is not None:
+                upstream.setdefault(entry.prev_hop, []).append(
+                    FlowError(flow_id, entry.route_id, energy=True)
+                )
+                self._remove(now, flow_id, "energy")
+            self._release(now, flow_id, "energy")
+        for hop in sorted(upstream):
+            for rerr in make_rerrs(self.me, upstream[hop]):
+                self._send(rerr, hop)
+
+    def _release(self, now: float, flow_id: int, reason: str) -> None:
+        del self._roles[flow_id]
+        assert self._circle is not None  # held while any role is
+        centre = self._circle[0]
+        self._record(
+            now, "relay_off", {"flow": flow_id, "point": [centre[0], centre[1]], "reason": reason}
+        )
+        if not self._roles:
+            self._circle = None

@@ -30,7 +30,7 @@ import numpy as np
 from uav_agent.mesh.hello import MaskAnnouncement
 from uav_agent.mobility.grid import Vec2
 from uav_agent.mobility.mask import orientation_for_route
-from uav_agent.routing.base import FlowState, NodeView, RoutingParams
+from uav_agent.routing.base import ROUTED_STATES, NodeView, RoutingParams
 from uav_agent.routing.neighbourhood import neighbour_position
 from uav_agent.routing.pipe import PipeRouting
 
@@ -54,7 +54,7 @@ class TcPipeRouting(PipeRouting):
         roles: list[tuple[int, int | None, int]] = []
         for flow_id in sorted(self.sources):
             flow = self.sources[flow_id]
-            if flow.state == FlowState.ACTIVE and flow.route is not None:
+            if flow.state in ROUTED_STATES and flow.route is not None:
                 roles.append((flow_id, None, flow.route[1]))
         for entry in self.table.live(now):
             if entry.is_relay_hop and entry.next_hop is not None:

@@ -13,6 +13,10 @@ phase); the monitor reports are JSON objects (version ``v`` = 1). The layouts ar
     a phase only some nodes take part in (DATA, SERVE, DELIVER): sent to each of them.
 ``P/sync/ack/{id}``
     a node's acknowledgement of a phase: what it sent, its backlog, its data work.
+``P/sync/oracle``
+    only with ``mobility.connectivity: oracle``: every live UAV's next waypoint, published
+    right before each STEP phase (the BS-CAP authors' global view; a
+    simulation device, not something a real swarm has).
 ``P/monitor/{id}``
     a node's records (route events, waypoint decisions), and at the end its packet ledger,
     counters and control bytes; the ground station computes the metrics from these.
@@ -29,6 +33,8 @@ import struct
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
+
+from uav_agent.core.agent import Role
 
 VERSION = 1
 DEFAULT_PREFIX = "swarm"
@@ -62,6 +68,10 @@ def phase_key(prefix: str, node_id: int | None = None) -> str:
 
 def ack_key(prefix: str, node_id: int | str) -> str:
     return f"{prefix}/sync/ack/{node_id}"
+
+
+def oracle_key(prefix: str) -> str:
+    return f"{prefix}/sync/oracle"
 
 
 def monitor_key(prefix: str, node_id: int | str) -> str:
@@ -193,7 +203,8 @@ class Ack:
         off size field      encoding
           0    2 magic      "SA"
           2    1 version    1
-          3    1 flags      1 busy, 2 route, 4 control_broadcast
+          3    1 flags      1 busy, 2 route, 4 control_broadcast,
+                            bits 3-4 role: 0 search, 1 target, 2 relay, 3 home
           4    2 node       u16
           6    4 seq        u32 (0: connected and ready)
          10    2 control    u16, non-Hello control frames sent (capped)
@@ -202,6 +213,8 @@ class Ack:
          20    4 sent       u32, frames sent on the mesh so far
          24    2 n_to       u16, then n_to x u16: next hops of its bursts
          26    2 n_cto      u16, then n_cto x u16: destinations of its control unicasts
+         ..   16 waypoint   only with flags bit 5: f64 east, f64 north, metres (its next
+                            waypoint, for the oracle's global view)
     """
 
     node_id: int
@@ -224,10 +237,20 @@ class Ack:
     """Destinations of the unicast control frames it sent in this phase."""
     control_broadcast: bool = False
     """It broadcast a control frame other than a Hello in this phase."""
+    role: Role = Role.SEARCH
+    """The UAV's role after the phase (the BS answers search): only searching UAVs scan, so
+    the ground station's coverage metrics need it."""
+    waypoint: tuple[float, float] | None = None
+    """Its next waypoint after the phase, sent only when the run uses the oracle
+    connectivity rule (the ground station builds the global view from them)."""
 
     def encode(self) -> bytes:
         flags = (
-            (self.busy and _BUSY) | (self.route and _ROUTE) | (self.control_broadcast and _CBCAST)
+            (self.busy and _BUSY)
+            | (self.route and _ROUTE)
+            | (self.control_broadcast and _CBCAST)
+            | _ROLES.index(self.role) << _ROLE_SHIFT
+            | (self.waypoint is not None and _WAYPOINT)
         )
         head = _ACK_HEAD.pack(
             ACK_MAGIC,
@@ -243,7 +266,8 @@ class Ack:
             len(self.control_to),
         )
         ids = self.bursts_to + self.control_to
-        return head + struct.pack(f">{len(ids)}H", *ids)
+        tail = b"" if self.waypoint is None else _POINT.pack(*self.waypoint)
+        return head + struct.pack(f">{len(ids)}H", *ids) + tail
 
     @classmethod
     def decode(cls, data: bytes) -> Ack:
@@ -257,10 +281,18 @@ class Ack:
             raise SyncError(f"{what}.magic: expected {ACK_MAGIC!r}, got {magic!r}")
         if version != VERSION:
             raise SyncError(f"{what}.version: expected {VERSION}, got {version}")
-        size = _ACK_HEAD.size + 2 * (n_to + n_cto)
+        if flags & ~_ACK_FLAGS:
+            raise SyncError(f"{what}.flags: reserved bits set (0x{flags:02x})")
+        ids_end = _ACK_HEAD.size + 2 * (n_to + n_cto)
+        size = ids_end + (_POINT.size if flags & _WAYPOINT else 0)
         if len(data) != size:
             raise SyncError(f"{what}: {len(data)} bytes, the counts say {size}")
         ids = struct.unpack_from(f">{n_to + n_cto}H", data, _ACK_HEAD.size)
+        waypoint = None
+        if flags & _WAYPOINT:
+            waypoint = _POINT.unpack_from(data, ids_end)
+            if not all(math.isfinite(v) for v in waypoint):
+                raise SyncError(f"{what}.waypoint: expected finite numbers, got {waypoint}")
         return cls(
             node,
             seq,
@@ -273,12 +305,20 @@ class Ack:
             sent,
             tuple(ids[n_to:]),
             bool(flags & _CBCAST),
+            _ROLES[(flags >> _ROLE_SHIFT) & 3],
+            waypoint,
         )
 
 
 _ACK_HEAD = struct.Struct(">2sBBHIHIIIHH")
 ACK_MAGIC = b"SA"
 _BUSY, _ROUTE, _CBCAST = 1, 2, 4
+_ROLE_SHIFT = 3
+_WAYPOINT = 32
+_ACK_FLAGS = _BUSY | _ROUTE | _CBCAST | 3 << _ROLE_SHIFT | _WAYPOINT
+_POINT = struct.Struct(">dd")
+_ROLES: tuple[Role, ...] = (Role.SEARCH, Role.TARGET, Role.RELAY, Role.HOME)
+"""Role codes of the Ack's flags bits 3-4 (a sender from before the role field sends 0)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -329,3 +369,58 @@ def _plain(value: object) -> object:
     if hasattr(value, "tolist"):
         return value.tolist()
     return str(value)
+
+
+_ORACLE_HEAD = struct.Struct(">2sBBIH")
+_ORACLE_ENTRY = struct.Struct(">Hdd")
+ORACLE_MAGIC = b"SO"
+
+
+@dataclass(frozen=True, slots=True)
+class OracleFrame:
+    """The global view of the oracle connectivity rule for the STEP phase ``seq``: every
+    live UAV's next waypoint, from its latest Ack (a UAV with none yet is left out). A
+    simulation device (``docs/sitl.md``), published on ``P/sync/oracle``.
+
+    Binary, big-endian::
+
+        off size field      encoding
+          0    2 magic      "SO"
+          2    1 version    1
+          3    1 reserved   0
+          4    4 seq        u32, the STEP phase it is for
+          8    2 n          u16, then n x 18 bytes, by node id:
+                            u16 node, f64 waypoint east, f64 north (metres)
+    """
+
+    seq: int
+    waypoints: dict[int, tuple[float, float]]
+
+    def encode(self) -> bytes:
+        parts = [_ORACLE_HEAD.pack(ORACLE_MAGIC, VERSION, 0, self.seq, len(self.waypoints))]
+        parts += [_ORACLE_ENTRY.pack(k, e, n) for k, (e, n) in sorted(self.waypoints.items())]
+        return b"".join(parts)
+
+    @classmethod
+    def decode(cls, data: bytes) -> OracleFrame:
+        what = "OracleFrame"
+        if len(data) < _ORACLE_HEAD.size:
+            raise SyncError(f"{what}: {len(data)} bytes, shorter than the 10-byte header")
+        magic, version, reserved, seq, n = _ORACLE_HEAD.unpack_from(data)
+        if magic != ORACLE_MAGIC:
+            raise SyncError(f"{what}.magic: expected {ORACLE_MAGIC!r}, got {magic!r}")
+        if version != VERSION:
+            raise SyncError(f"{what}.version: expected {VERSION}, got {version}")
+        if reserved:
+            raise SyncError(f"{what}.reserved: expected 0, got {reserved}")
+        size = _ORACLE_HEAD.size + n * _ORACLE_ENTRY.size
+        if len(data) != size:
+            raise SyncError(f"{what}: {len(data)} bytes, the count says {size}")
+        waypoints: dict[int, tuple[float, float]] = {}
+        for node, e, north in _ORACLE_ENTRY.iter_unpack(data[_ORACLE_HEAD.size :]):
+            if node in waypoints:
+                raise SyncError(f"{what}.node: {node} listed twice")
+            if not (math.isfinite(e) and math.isfinite(north)):
+                raise SyncError(f"{what}.waypoint: node {node}: expected finite numbers")
+            waypoints[node] = (e, north)
+        return cls(seq, waypoints)
