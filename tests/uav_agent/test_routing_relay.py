@@ -298,3 +298,20 @@ def test_a_relay_route_without_failures_never_breaks_over_1000_s() -> None:
     m = result.metrics.scalars
     assert m["route_breaks"] == 0
     assert m["pdr"] > 95.0
+
+
+def test_the_bs_and_the_uavs_take_the_scenario_s_relay_parameters() -> None:
+    from uav_agent.core.agent import UavAgent
+    from uav_agent.core.base_station import BaseStation
+    from uav_agent.core.params import agent_params_from_scenario
+
+    s = load_scenario(
+        Path(__file__).resolve().parents[2] / "scenarios" / "defaults.yaml",
+        ["routing.scheme=relay", "routing.relay_link_margin_m=77"],
+    )
+    params = agent_params_from_scenario(s)
+    bs = BaseStation(params, np.random.default_rng(0))
+    uav = UavAgent(1, params, np.random.default_rng(1))
+    for node in (bs, uav):
+        assert isinstance(node.routing, RelayRouting)
+        assert node.routing.relay.link_margin_m == 77.0

@@ -46,8 +46,6 @@ class UavAgent(MeshNode):
 
     def __init__(self, node_id: int, params: AgentParams, rng: np.random.Generator) -> None:
         super().__init__(node_id, params, rng, is_bs=False, who=f"node {node_id}")
-        if isinstance(self.routing, RelayRouting):
-            self.routing.relay = params.relay  # the scenario's (the registry builds defaults)
         self.model: MobilityModel = create_mobility_model(
             params.mobility_model, params.mobility_params
         )

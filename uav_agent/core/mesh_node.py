@@ -33,6 +33,7 @@ from uav_agent.radio.layer import RadioLayer, Transmission
 from uav_agent.radio.ledger import LINK, PacketLedger
 from uav_agent.routing.base import OwnState, RoutingScheme
 from uav_agent.routing.registry import create_routing
+from uav_agent.routing.relay import RelayRouting
 
 
 class MeshNode:
@@ -70,6 +71,10 @@ class MeshNode:
         self.routing: RoutingScheme = create_routing(
             params.routing.scheme, self, params.routing, rng.spawn(1)[0]
         )
+        if isinstance(self.routing, RelayRouting):
+            # The scenario's relay parameters (the registry builds defaults); the BS checks
+            # the links of the RREQs it answers with them too.
+            self.routing.relay = params.relay
 
     # --- what routing may read of its node (routing.base.NodeView) --------------------------
 
