@@ -491,17 +491,24 @@ class NeighbourTable:
         """Live neighbours as the mobility models take them (one grid per table)."""
         live = self.live(now)
         floor = self.planned_seq_floor(now)
-        if floor != self._views_floor:  # which planned routes count changed: new views
-            self._view_of.clear()
-            self._views_for = None
+        floor_moved = floor != self._views_floor
+        if floor_moved:
             self._views_floor = floor
-        if live is not self._views_for:  # the same tuple while no entry changed
+        if floor_moved or live is not self._views_for:  # same tuple: no entry changed
             view_of = self._view_of
             views = []
             own_id = self.own_id
             for r in live:
                 node_id = r.hello.node_id
                 v = view_of.get(node_id)
+                if v is not None and floor_moved:
+                    # The floor decides only which planned hop counts show: a view whose
+                    # shown value stays is still exact (every BS number moves the floor,
+                    # and rebuilding every view each time cost a tenth of a run).
+                    h = r.hello
+                    shown = h.planned_hop_count if r.counts_as_planned(own_id, floor) else None
+                    if v.planned_hop_count != shown:
+                        v = None
                 if v is None:
                     v = view_of[node_id] = r.to_view(grid, own_id, floor)
                 views.append(v)
