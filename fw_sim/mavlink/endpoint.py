@@ -29,6 +29,14 @@ from fw_sim.mavlink.mission_protocol import MissionFlavour, MissionProtocol
 log = logging.getLogger(__name__)
 M = mavlink2
 
+# MAVLink renamed this capability bit MAV_PROTOCOL_CAPABILITY_RESERVED2 (same value, 65536);
+# pymavlink 2.4.50 and later lack the old name. ArduPilot still sets the bit.
+CAPABILITY_FLIGHT_INFORMATION: int = getattr(
+    M,
+    "MAV_PROTOCOL_CAPABILITY_FLIGHT_INFORMATION",
+    getattr(M, "MAV_PROTOCOL_CAPABILITY_RESERVED2", 65536),
+)
+
 MAX_DATAGRAM = 1200  # bytes; several messages share one UDP datagram up to this size
 MAX_PEERS = 16
 HEARTBEAT_INTERVAL = 1.0
@@ -301,7 +309,7 @@ class VehicleEndpoint:
             | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
             | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
             | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
-            | M.MAV_PROTOCOL_CAPABILITY_FLIGHT_INFORMATION
+            | CAPABILITY_FLIGHT_INFORMATION
         )
         return M.MAVLink_autopilot_version_message(
             caps,

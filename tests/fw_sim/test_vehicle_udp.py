@@ -75,6 +75,13 @@ def test_heartbeat_says_fixed_wing_ardupilot(sim_factory: SimFactory) -> None:
         home = gcs.recv("HOME_POSITION", 3.0)
         assert home is not None
         assert abs(home.latitude - round(-35.363261e7)) <= 1
+        # AUTOPILOT_VERSION answers (MAVSDK's Info plugin asks for it), with the flight
+        # information bit under whichever name the installed pymavlink gives it.
+        assert gcs.command_long(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == 0
+        version = gcs.recv("AUTOPILOT_VERSION", 3.0)
+        assert version is not None
+        assert version.capabilities & 65536
+        assert version.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 
 
 def test_five_waypoint_mission_flown_in_order(sim_factory: SimFactory) -> None:
