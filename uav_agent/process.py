@@ -112,7 +112,7 @@ class AgentProcess:
         self.driver = NodeDriver(self.agent, sensor=TargetSensor(grid.cell_m, cells))
         self._last_seq = 0
         # The named oracle option: the ground station serves the global view (docs/sitl.md).
-        self._oracle = bool(getattr(self.params.mobility_params, "oracle_connectivity", False))
+        self._oracle = self.params.oracle_connectivity
         self._fresh: Telemetry | None = None
         self._holdback = Holdback()
         self._dt = scenario.run.physics_dt_s

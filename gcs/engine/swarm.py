@@ -156,7 +156,7 @@ class SwarmEngine:
         self.deadlines[0] = self.bs.get_timer()
         for i, a in enumerate(self.agents):
             self.deadlines[i + 1] = a.get_timer()
-        self.oracle_mode = bool(getattr(params.mobility_params, "oracle_connectivity", False))
+        self.oracle_mode = params.oracle_connectivity
         self.frames_delivered = 0
         self.frames_sent = 0
         # Who hears whom: told whenever positions or liveness change.

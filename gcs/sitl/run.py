@@ -219,7 +219,7 @@ class _Runner:
         self.searching = np.ones(self.n, dtype=np.bool_)
         """Per UAV, in the search role as its latest Ack says (only searchers scan)."""
         self.busy: set[int] = set()
-        self.oracle_mode = bool(getattr(self.params.mobility_params, "oracle_connectivity", False))
+        self.oracle_mode = self.params.oracle_connectivity
         """The named oracle option: serve the global view before each STEP phase."""
         self.waypoints: dict[int, tuple[float, float]] = {}
         """Each UAV's next waypoint from its latest Ack (oracle mode only)."""

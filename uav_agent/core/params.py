@@ -58,6 +58,12 @@ class AgentParams:
     relay: RelayParams = field(default_factory=RelayParams)
     """The Relay scheme's circle and role parameters (handed to the UAV's RelayRouting)."""
 
+    @property
+    def oracle_connectivity(self) -> bool:
+        """Whether the mobility model uses the named oracle (BS-CAP's published rule): the
+        engine, or the ground station in SITL, then hands every agent the global view."""
+        return bool(getattr(self.mobility_params, "oracle_connectivity", False))
+
 
 def agent_params_from_scenario(s: Scenario) -> AgentParams:
     m = s.mobility

@@ -161,16 +161,8 @@ def oracle_bs_connected(
     member of that component (the BS included).
     """
     others = [p for node, p in sorted(oracle.next_waypoints.items()) if node != own_id]
-    nodes = [bs_position, *others]
-    adj = _distances(nodes, nodes) <= radio_range_m
-    reached = np.zeros(len(nodes), dtype=np.bool_)
-    reached[0] = True
-    frontier = reached.copy()
-    while frontier.any():  # BFS by levels: at most len(nodes) vectorised steps
-        new = adj[frontier].any(axis=0) & ~reached
-        reached |= new
-        frontier = new
-    component = [p for p, r in zip(nodes, reached, strict=True) if r]
+    hops = bs_hops(others, bs_position, radio_range_m)
+    component = [bs_position, *(p for p, h in zip(others, hops, strict=True) if h is not None)]
     return np.asarray(
         np.any(_distances(candidates, component) <= radio_range_m, axis=1), dtype=np.bool_
     )
