@@ -60,6 +60,7 @@ from numpy.typing import NDArray
 
 from uav_agent.mobility.collision import AvoidanceParams, avoidance_decision
 from uav_agent.mobility.grid import Grid, Vec2
+from uav_agent.mobility.link_lifetime import link_lifetime
 from uav_agent.mobility.pheromone import BoolGrid, PheromoneMap
 from uav_agent.mobility.records import Decision, NeighbourView, OracleView, OwnState, Reason
 
@@ -262,22 +263,6 @@ def separation_force(me: Vec2, others: Sequence[Vec2], grid: Grid, params: Conco
 # --- cohesion -------------------------------------------------------------------------------
 
 
-def link_lifetime(p_i: Vec2, v_i: Vec2, p_j: Vec2, v_j: Vec2, radio_range_m: float) -> float:
-    """Predicted time until ``|p_i - p_j|`` exceeds R on straight lines (algorithms.md's
-    link-expiration formula), seconds; ``LLT_CAP_S`` when the two move (almost) together,
-    0 when already out of range."""
-    a, b = v_i[0] - v_j[0], p_i[0] - p_j[0]
-    c, d = v_i[1] - v_j[1], p_i[1] - p_j[1]
-    rel2 = a * a + c * c
-    if b * b + d * d > radio_range_m * radio_range_m:
-        return 0.0
-    if rel2 < 1e-9:
-        return LLT_CAP_S
-    disc = rel2 * radio_range_m * radio_range_m - (a * d - b * c) ** 2
-    t = (-(a * b + c * d) + math.sqrt(max(disc, 0.0))) / rel2
-    return min(max(t, 0.0), LLT_CAP_S)
-
-
 def _where(nb: NeighbourView, now: float) -> Vec2:
     """Where a neighbour is taken to be: its loiter centre, else dead-reckoned to ``now``."""
     centre = nb.loiter_centre
@@ -322,7 +307,7 @@ def cohesion_force(
     r_on = params.cohesion_on_fraction * r
     ramp = min(max((d - r_on) / (r - r_on), 0.0), 1.0)
     if params.cohesion_llt_s > 0.0:
-        llt = link_lifetime(me, own.velocity, q, _velocity(parent), r)
+        llt = link_lifetime(me, own.velocity, q, _velocity(parent), r, LLT_CAP_S)
         ramp = max(ramp, 1.0 - llt / params.cohesion_llt_s)
     if ramp <= 0.0:
         return (0.0, 0.0)
