@@ -13,7 +13,12 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from gcs.results.atomic import OutDirError, prepare_out_dir
+from gcs.results.status import exit_code
 from uav_agent.config import ScenarioError, load_scenario
+
+MAX_SEED = 2**32 - 1
+"""The largest seed (``run.seed``'s bound): a first seed plus the seeds after it stay below."""
 
 EPILOG = """\
 examples:
@@ -24,6 +29,13 @@ examples:
 results: DIR/metrics.json (summary: mean, ci95, per_seed of every metric), coverage.csv,
 coverage.png, visits_heatmap.png, events.jsonl, scenario.yaml (the resolved scenario).
 Metric definitions: docs/results.md. Scenario fields: docs/scenarios.md.
+
+exit status (metrics.json "status", its "reasons" say why; docs/results.md):
+  0    ok: every seed ran to its end
+  1    failed: no seed gave a result (each raised)
+  2    refused: a bad scenario, --set, option or --out, in one line; nothing ran
+  3    degraded: some seed raised (its error in "reasons"); the others' results written
+  130  partial: stopped by Ctrl-C; what was measured is written, "partial": true
 """
 
 
@@ -50,6 +62,13 @@ results (DIR):
 Ctrl-C stops after the running point's seeds write what they measured; the grid files
 then list the points with results, marked partial (exit 130).
 Metric definitions and file layouts: docs/results.md.
+
+exit status (grid.json "status", the worst of the points'; "reasons" say why):
+  0    ok: every point's seeds ran to their end
+  1    failed: some point had no result (every seed raised)
+  2    refused: a bad scenario, scheme, rate, --set, option or --out; nothing ran
+  3    degraded: some seed raised (in "reasons", with its point); the rest written
+  130  partial: stopped by Ctrl-C, "partial": true
 """
 
 
@@ -170,14 +189,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "simulate":
         if args.seeds < 1:
             parser.error("--seeds must be at least 1")
+        problem = seed_problem(args.seed, args.seeds)
+        if problem:
+            return refuse(problem)
         try:
             scenario = load_scenario(args.scenario, _overrides(args))
         except ScenarioError as exc:
-            print(f"gcs: error: {exc}", file=sys.stderr)
-            return 2
+            return refuse(str(exc))
         from gcs.simulate import seeds_for, simulate
 
+        if args.seed is None and scenario.run.seed + args.seeds - 1 > MAX_SEED:
+            return refuse(f"--seeds: run.seed + --seeds - 1 must be <= {MAX_SEED}")
         out = args.out or Path("results") / scenario.name
+        try:
+            prepare_out_dir(out)
+        except OutDirError as exc:
+            return refuse(f"--out: {exc}")
         outcome = simulate(
             scenario,
             seeds_for(scenario, args.seeds, args.seed),
@@ -186,8 +213,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             show_progress=not args.quiet,
         )
         state = "PARTIAL results" if outcome.partial else "results"
-        print(f"{state} of {len(outcome.results)} seed(s) in {outcome.out_dir}")
-        return 130 if outcome.partial else 0
+        print(
+            f"{state} of {len(outcome.results)} seed(s) in {outcome.out_dir}: "
+            f"status {outcome.status.value}"
+        )
+        return exit_code(outcome.status)
     if args.command == "grid":
         return _grid(parser, args)
     if args.command == "run":
@@ -198,11 +228,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 2
 
 
+def refuse(message: str) -> int:
+    """A refused input: one line on stderr, exit 2 (nothing has started)."""
+    print(f"gcs: error: {' '.join(message.split())}", file=sys.stderr)
+    return 2
+
+
+def seed_problem(first: int | None, count: int = 1) -> str:
+    """What is wrong with ``--seed`` (``""`` if nothing): seeds are ``run.seed``'s range."""
+    if first is None:
+        return ""
+    if first < 0 or first + count - 1 > MAX_SEED:
+        return f"--seed: expected an integer in [0, {MAX_SEED - count + 1}], got {first}"
+    return ""
+
+
 def _grid(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from gcs import grid
 
     if args.seeds < 1:
         parser.error("--seeds must be at least 1")
+    problem = seed_problem(args.seed, args.seeds)
+    if problem:
+        return refuse(problem)
     try:
         schemes = grid.parse_schemes(args.schemes)
         rates = grid.parse_rates(args.rates)
@@ -211,14 +259,19 @@ def _grid(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     try:
         points = grid.plan_grid(args.scenario, schemes, rates, args.overrides)
     except ScenarioError as exc:
-        print(f"gcs: error: {exc}", file=sys.stderr)
-        return 2
+        return refuse(str(exc))
     if not args.quiet and grid.log.getEffectiveLevel() == logging.WARNING:
         grid.log.setLevel(logging.INFO)  # the per-point progress lines (default --log-level)
     from gcs.simulate import seeds_for
 
     first = points[0].scenario
+    if args.seed is None and first.run.seed + args.seeds - 1 > MAX_SEED:
+        return refuse(f"--seeds: run.seed + --seeds - 1 must be <= {MAX_SEED}")
     out = args.out or Path("results") / f"{first.name}-grid"
+    try:
+        prepare_out_dir(out)
+    except OutDirError as exc:
+        return refuse(f"--out: {exc}")
     outcome = grid.run_grid(
         points,
         seeds_for(first, args.seeds, args.seed),
@@ -227,8 +280,11 @@ def _grid(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         show_progress=not args.quiet,
     )
     state = "PARTIAL grid" if outcome.partial else "grid"
-    print(f"{state} of {len(outcome.points)}/{len(points)} point(s) in {outcome.out_dir}")
-    return 130 if outcome.partial else 0
+    print(
+        f"{state} of {len(outcome.points)}/{len(points)} point(s) in {outcome.out_dir}: "
+        f"status {outcome.status.value}"
+    )
+    return exit_code(outcome.status)
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ from gcs.results.atomic import atomic_write_bytes, atomic_write_text
 from gcs.results.document import FORMAT_VERSION, to_json
 from gcs.results.plots import PARTIAL_NOTE
 from gcs.results.routing_plots import pdr_vs_rate_png, rb_ru_bars_png
+from gcs.results.status import REASON_STATUS, Reason, RunStatus, reasons_to_json, run_status
 from uav_agent.config import Scenario, load_scenario
 
 __all__ = [
@@ -82,6 +83,12 @@ class GridOutcome:
     out_dir: Path
     points: list[dict[str, Any]]
     partial: bool
+    reasons: tuple[Reason, ...] = ()
+    """Every point's reasons, each detail prefixed with the point's folder name."""
+
+    @property
+    def status(self) -> RunStatus:
+        return run_status(self.partial, self.reasons)
 
 
 def point_dir_name(scheme: str, rate_mbps: float) -> str:
@@ -194,9 +201,15 @@ def run_grid(
         partial = True
         log.warning("grid stopped early: %d of %d points have results", len(done), len(points))
     entries = [_point_entry(out_dir, p) for p in done]
+    reasons = tuple(
+        Reason(str(r["code"]), f"{e['dir']}: {r['detail']}")
+        for e in entries
+        for r in e["reasons"]
+        if r.get("code") in REASON_STATUS
+    )
     name = points[0].scenario.name if points else ""
-    write_grid_files(out_dir, entries, partial, scenario_name=name, seeds=seeds)
-    return GridOutcome(out_dir, entries, partial)
+    write_grid_files(out_dir, entries, partial, scenario_name=name, seeds=seeds, reasons=reasons)
+    return GridOutcome(out_dir, entries, partial, reasons)
 
 
 def _point_entry(out_dir: Path, point: GridPoint) -> dict[str, Any]:
@@ -207,6 +220,8 @@ def _point_entry(out_dir: Path, point: GridPoint) -> dict[str, Any]:
         "rate_mbps": point.rate_mbps,
         "dir": point.dir_name,
         "partial": bool(doc.get("partial", False)),
+        "status": str(doc.get("status", "partial" if doc.get("partial") else "ok")),
+        "reasons": list(doc.get("reasons", [])),
         "summary": dict(sorted(doc.get("summary", {}).items())),
     }
 
@@ -218,6 +233,7 @@ def write_grid_files(
     *,
     scenario_name: str = "",
     seeds: Sequence[int] = (),
+    reasons: Sequence[Reason] = (),
 ) -> None:
     """grid.csv, the two plots, then grid.json (last: its presence means the rest is there)."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -237,6 +253,8 @@ def write_grid_files(
     document = {
         "format_version": FORMAT_VERSION,
         "partial": partial,
+        "status": run_status(partial, reasons).value,
+        "reasons": reasons_to_json(reasons),
         "scenario": scenario_name,
         "seeds": [int(s) for s in seeds],
         "points": [dict(p) for p in points],

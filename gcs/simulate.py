@@ -24,6 +24,7 @@ from tqdm import tqdm
 from gcs.engine import EngineResult, run_seed
 from gcs.results import write_results
 from gcs.results.atomic import atomic_write_text
+from gcs.results.status import Reason, RunStatus, run_status
 from uav_agent.config import Scenario, dump_scenario_yaml, scenario_to_dict
 
 log = logging.getLogger(__name__)
@@ -36,6 +37,12 @@ class SimulateOutcome:
     out_dir: Path
     results: list[EngineResult]
     partial: bool
+    reasons: tuple[Reason, ...] = ()
+    """What went wrong (an interrupt, a seed that raised): see :mod:`gcs.results.status`."""
+
+    @property
+    def status(self) -> RunStatus:
+        return run_status(self.partial, self.reasons)
 
 
 def _init_worker(q: Any) -> None:
@@ -79,6 +86,7 @@ def simulate(
     total = scenario.run.duration_s * len(seeds)
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds)))
     results: dict[int, EngineResult] = {}
+    errors: dict[int, str] = {}
     interrupted = False
     bar = tqdm(
         total=total,
@@ -93,25 +101,69 @@ def simulate(
     try:
         if jobs == 1:
             for seed in seeds:
-                r = _run_reporting(scenario, seed, bar.update)
+                try:
+                    r = _run_reporting(scenario, seed, bar.update)
+                except Exception as err:  # one seed's bug must not lose the others' results
+                    errors[seed] = _error_line(err)
+                    log.error(
+                        "seed %d failed: %s",
+                        seed,
+                        errors[seed],
+                        exc_info=log.isEnabledFor(logging.DEBUG),
+                    )
+                    continue
                 results[seed] = r
                 if r.partial:
                     interrupted = True
                     break
         else:
-            interrupted = _run_pool(scenario, seeds, jobs, bar, results)
+            interrupted = _run_pool(scenario, seeds, jobs, bar, results, errors)
     except KeyboardInterrupt:
         interrupted = True
     finally:
         bar.close()
     ordered = [results[s] for s in seeds if s in results]
-    partial = interrupted or len(ordered) < len(seeds) or any(r.partial for r in ordered)
-    write_run(out_dir, scenario, ordered, partial)
-    return SimulateOutcome(out_dir, ordered, partial)
+    reasons = _reasons(seeds, ordered, errors, interrupted)
+    partial = interrupted or len(ordered) + len(errors) < len(seeds)
+    partial |= any(r.partial for r in ordered)
+    write_run(out_dir, scenario, ordered, partial, reasons=reasons)
+    return SimulateOutcome(out_dir, ordered, partial, reasons)
+
+
+def _error_line(err: BaseException) -> str:
+    """An exception on one line: ``ValueError: ...``."""
+    return " ".join(f"{type(err).__name__}: {err}".split())
+
+
+def _reasons(
+    seeds: Sequence[int],
+    done: list[EngineResult],
+    errors: dict[int, str],
+    interrupted: bool,
+) -> tuple[Reason, ...]:
+    """What went wrong with a set of seeds, in seed order."""
+    out: list[Reason] = []
+    if interrupted or any(r.partial for r in done):
+        out.append(
+            Reason(
+                "interrupted", f"stopped early: {len(done)} of {len(seeds)} seed(s) have results"
+            )
+        )
+    out += [
+        Reason("seed_error", f"seed {seed}: {errors[seed]}") for seed in seeds if seed in errors
+    ]
+    if errors and not done:
+        out.append(Reason("no_result", f"none of the {len(seeds)} seed(s) gave a result"))
+    return tuple(out)
 
 
 def _run_pool(
-    scenario: Scenario, seeds: Sequence[int], jobs: int, bar: Any, results: dict[int, EngineResult]
+    scenario: Scenario,
+    seeds: Sequence[int],
+    jobs: int,
+    bar: Any,
+    results: dict[int, EngineResult],
+    errors: dict[int, str],
 ) -> bool:
     ctx = mp.get_context()
     q = ctx.Queue()
@@ -129,8 +181,14 @@ def _run_pool(
                 for f in done:
                     if f.cancelled():
                         continue
-                    r = f.result()
-                    results[futures[f]] = r
+                    seed = futures[f]
+                    try:
+                        r = f.result()
+                    except Exception as err:  # the seed's error, or a worker that died
+                        errors[seed] = _error_line(err)
+                        log.error("seed %d failed: %s", seed, errors[seed])
+                        continue
+                    results[seed] = r
                     interrupted |= r.partial
                 _drain_progress(q, bar)
             except KeyboardInterrupt:
@@ -159,9 +217,10 @@ def write_run(
     results: list[EngineResult],
     partial: bool,
     more: dict[str, Any] | None = None,
+    reasons: Sequence[Reason] = (),
 ) -> None:
     """The results folder of a run (``gcs simulate`` or ``gcs run``); ``more`` joins
-    metrics.json's ``extra``."""
+    metrics.json's ``extra``, ``reasons`` give its ``status``."""
     extra: dict[str, Any] = {
         "seeds_run": [r.seed for r in results],
         "sim_time_s": {str(r.seed): r.sim_time_s for r in results},
@@ -178,6 +237,7 @@ def write_run(
         flows=[(r.seed, r.flows) for r in results],
         # The route map shows the first seed's snapshot.
         snapshot=results[0].snapshot if results else None,
+        reasons=reasons,
     )
     lines = []
     for r in results:

@@ -11,7 +11,32 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "atomic_write_text"]
+__all__ = ["OutDirError", "atomic_write_bytes", "atomic_write_text", "prepare_out_dir"]
+
+
+class OutDirError(ValueError):
+    """A results folder that cannot be made or written in; ``str()`` is one line."""
+
+
+def prepare_out_dir(path: Path) -> None:
+    """Create the results folder ``path`` and prove it writable, before a run starts.
+
+    A run that finds out at its end that it cannot write its results has wasted its time
+    (and a SITL run has by then started a router and every child); this writes and removes
+    a probe file instead. Raises :class:`OutDirError` naming the folder and the reason.
+    """
+    if path.exists() and not path.is_dir():
+        raise OutDirError(f"{path}: exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutDirError(f"{path}: cannot create the folder: {exc.strerror or exc}") from None
+    try:
+        fd, name = tempfile.mkstemp(dir=path, prefix=".write-probe.", suffix=".tmp")
+        os.close(fd)
+        os.unlink(name)
+    except OSError as exc:
+        raise OutDirError(f"{path}: cannot write in the folder: {exc.strerror or exc}") from None
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

@@ -2,13 +2,17 @@
 
 Layout (``FORMAT_VERSION`` 1; users' scripts depend on it, so keys are only ever added)::
 
-    {"format_version": 1, "partial": false, "scenario": {...},
+    {"format_version": 1, "partial": false, "status": "ok", "reasons": [],
+     "scenario": {...},
      "seeds": [{"seed": 1, "scalars": {...}, "per_uav": {...}, "window_s": [1000.0, 3000.0],
                 "window_mode": "fixed", "window_observed_s": 2000.0, "samples": 3001,
                 "targets": [{"target": 0, "position_m": [e, n], "found_s": 812.25,
                              "node": 17}]}, ...],
      "summary": {"coverage": {"mean": ..., "ci95": ..., "per_seed": [...]}, ...},
      "extra": {...}}
+
+``status`` and ``reasons`` (:mod:`gcs.results.status`) say whether the run went as its
+scenario says: ``ok``, ``degraded``, ``partial`` or ``failed``, each reason ``{code, detail}``.
 
 NaN and infinities (a metric a seed could not measure) are written as ``null``: strict JSON
 has no NaN, and ``json.load`` elsewhere (JavaScript, jq) would choke on Python's ``NaN``.
@@ -25,6 +29,7 @@ import numpy as np
 
 from gcs.metrics.result import SeedMetrics
 from gcs.results.stats import Summary, summarise
+from gcs.results.status import Reason, reasons_to_json, run_status
 
 __all__ = ["FORMAT_VERSION", "metrics_document", "summary_of", "to_json"]
 
@@ -70,11 +75,14 @@ def metrics_document(
     seeds: Sequence[SeedMetrics],
     partial: bool,
     extra: Mapping[str, Any] | None,
+    reasons: Sequence[Reason] = (),
 ) -> dict[str, Any]:
     """The metrics.json content as plain data (before NaN conversion)."""
     return {
         "format_version": FORMAT_VERSION,
         "partial": partial,
+        "status": run_status(partial, reasons).value,
+        "reasons": reasons_to_json(reasons),
         "scenario": dict(scenario),
         "seeds": [_seed_entry(m) for m in seeds],
         "summary": summary_of(seeds),

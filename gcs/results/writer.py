@@ -26,6 +26,7 @@ from gcs.results.flows import flows_csv
 from gcs.results.geometry import MapGeometry, map_geometry
 from gcs.results.plots import coverage_png, visits_heatmap_png
 from gcs.results.routing_plots import route_map_png, validate_snapshot
+from gcs.results.status import Reason
 from gcs.results.table import coverage_table
 from gcs.results.targets import targets_csv
 
@@ -62,6 +63,7 @@ def write_results(
     extra: Mapping[str, Any] | None = None,
     flows: Sequence[tuple[int, Sequence[FlowRow]]] | None = None,
     snapshot: Mapping[str, Any] | None = None,
+    reasons: Sequence[Reason] = (),
 ) -> Path:
     """Write the results of a run's seeds to ``out_dir`` (created if needed).
 
@@ -75,6 +77,8 @@ def write_results(
         flows: ``(seed, flow rows)`` pairs; written to flows.csv only when given.
         snapshot: a route map snapshot (schema: :mod:`gcs.results.routing_plots`); drawn to
             route_map.png only when given.
+        reasons: what went wrong (:mod:`gcs.results.status`); metrics.json's ``status`` is
+            the worst of them (``ok`` without any, at least ``partial`` for a partial run).
 
     Returns:
         The results folder.
@@ -84,7 +88,9 @@ def write_results(
     if len(set(seed_numbers)) != len(seed_numbers):
         raise ValueError(f"duplicate seed numbers: {seed_numbers}")
     # Build the document first: it validates the seeds before any file is touched.
-    document = metrics_document(scenario=scenario, seeds=seeds, partial=partial, extra=extra)
+    document = metrics_document(
+        scenario=scenario, seeds=seeds, partial=partial, extra=extra, reasons=reasons
+    )
     flows_text = flows_csv(flows) if flows is not None else None
     if snapshot is not None:
         validate_snapshot(snapshot)

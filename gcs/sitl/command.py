@@ -11,6 +11,8 @@ from types import FrameType
 
 from tqdm import tqdm
 
+from gcs.results.atomic import OutDirError, prepare_out_dir
+from gcs.results.status import exit_code, run_status
 from uav_agent.config import ScenarioError, load_scenario
 
 RUN_EPILOG = """\
@@ -31,7 +33,17 @@ results (DIR): the same files as `gcs simulate` (metrics.json, coverage.csv, flo
 events.jsonl, plots, scenario.yaml), plus DIR/tlogs/uavNNN.tlog (each UAV's MAVLink
 telemetry, e.g. `mavlogdump.py DIR/tlogs/uav001.tlog`) and DIR/sitl/ (every process's log,
 the vehicle layout). Ctrl-C stops every process and writes what was measured, marked
-partial (exit 130). Exit 1 if the run could not start.
+partial (exit 130).
+
+exit status (metrics.json "status"; its "reasons" say why, docs/sitl.md):
+  0    ok: ran to its end; only the scenario's failure draw failed UAVs
+  1    failed: could not start, or fw-sim died (results up to then written, "partial")
+  2    refused: a bad scenario (e.g. swarm.uavs above 255, MAVLink's system ids), --set,
+       option or --out, in one line, before the router or any process starts
+  3    degraded: ran to its end, but an agent died, hung (no answer to the run clock,
+       failed by the ground station), never came up, lost its final report, or frames
+       failed authentication: the results are not those of the scenario
+  130  partial: stopped by Ctrl-C or SIGTERM
 """
 
 
@@ -97,13 +109,16 @@ def add_run_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
 
 
 def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
-    from gcs.sitl.run import LiveStatus, SitlError, SitlOptions, SitlRun
+    from gcs.cli import refuse, seed_problem
+    from gcs.sitl.run import LiveStatus, SitlError, SitlOptions, SitlRun, sitl_problems
 
+    problem = seed_problem(args.seed)
+    if problem:
+        return refuse(problem)
     try:
-        scenario = load_scenario(args.scenario, overrides)
+        scenario = load_scenario(args.scenario, overrides, checks=[sitl_problems])
     except ScenarioError as exc:
-        print(f"gcs: error: {exc}", file=sys.stderr)
-        return 2
+        return refuse(str(exc))
     key = None
     if args.signing_key is not None:
         try:
@@ -113,10 +128,20 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
         if len(key) != 32:
             print("gcs: error: --signing-key: expected 64 hex digits", file=sys.stderr)
             return 2
-    if args.speedup is not None and not args.speedup > 0:
-        print("gcs: error: --speedup: expected a positive number", file=sys.stderr)
-        return 2
+    if args.speedup is not None and not 0 < args.speedup < float("inf"):
+        return refuse(f"--speedup: expected a positive number, got {args.speedup}")
+    n = scenario.swarm.uavs
+    if args.base_port is not None and not 1024 <= args.base_port <= 65536 - n:
+        return refuse(
+            f"--base-port: expected a port in [1024, {65536 - n}] ({n} vehicle ports "
+            f"from it), got {args.base_port}"
+        )
     out = args.out or Path("results") / f"{scenario.name}-sitl"
+    try:
+        for folder in (out, out / "sitl", out / "tlogs"):
+            prepare_out_dir(folder)
+    except OutDirError as exc:
+        return refuse(f"--out: {exc}")
     seed = scenario.run.seed if args.seed is None else args.seed
     options = SitlOptions(
         out_dir=out,
@@ -154,8 +179,9 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
 
     # SIGTERM ends a run as Ctrl-C does: children stopped, partial results written.
     previous = signal.signal(signal.SIGTERM, _interrupt)
+    run = SitlRun(scenario, options, progress if bar is not None else None)
     try:
-        result = SitlRun(scenario, options, progress if bar is not None else None).run()
+        result = run.run()
     except SitlError as exc:
         print(f"gcs: error: {exc}", file=sys.stderr)
         return 1
@@ -163,10 +189,16 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
         signal.signal(signal.SIGTERM, previous)
         if bar is not None:
             bar.close()
+    status = run_status(result.partial, run.reasons)
     state = "PARTIAL results" if result.partial else "results"
     logging.getLogger(__name__).info("%s", result.counters)
-    print(f"{state} of SITL seed {seed} ({result.sim_time_s:.0f} simulated s) in {out}")
-    return 130 if result.partial else 0
+    print(
+        f"{state} of SITL seed {seed} ({result.sim_time_s:.0f} simulated s) in {out}: "
+        f"status {status.value}"
+    )
+    for reason in run.reasons:
+        print(f"gcs: {reason.code}: {reason.detail}", file=sys.stderr)
+    return exit_code(status)
 
 
 def _interrupt(signum: int, frame: FrameType | None) -> None:

@@ -48,13 +48,14 @@ from gcs.metrics import SwarmMetricsRecorder
 from gcs.metrics.routing import routing_metrics
 from gcs.results.atomic import atomic_write_text
 from gcs.results.snapshot import assemble_snapshot
+from gcs.results.status import Reason, describe_exit
 from gcs.simulate import write_run
 from gcs.sitl.children import Children
 from gcs.sitl.monitor_thread import BackgroundMonitor
 from gcs.sitl.telemetry import TelemetryMonitor
 from uav_agent.adapters.zenoh_mesh import ZenohMesh, close_session, open_router
 from uav_agent.adapters.zenoh_sync import SyncServer
-from uav_agent.config import Scenario, dump_scenario_yaml
+from uav_agent.config import Problem, Scenario, dump_scenario_yaml
 from uav_agent.core.agent import Role
 from uav_agent.core.base_station import BaseStation
 from uav_agent.core.io import Record
@@ -74,10 +75,34 @@ SAMPLE_PERIOD_S = 1.0
 """How often the metrics sample the ground truth (the engine's default)."""
 MAX_ROUNDS = 1000
 """DELIVER rounds at one instant before the run gives up on an echo (logged)."""
+MAX_SITL_UAVS = 255
+"""UAVs a SITL run can fly: each vehicle is a MAVLink system id, 1..255 (0 is broadcast)."""
+
+
+def sitl_problems(scenario: Scenario) -> list[Problem]:
+    """``gcs run``'s own limits on a valid scenario (a loader check: one line, blamed on the
+    file or ``--set`` that gave the value, before anything starts)."""
+    n = scenario.swarm.uavs
+    if n > MAX_SITL_UAVS:
+        return [
+            Problem(
+                ("swarm.uavs",),
+                f"gcs run flies at most {MAX_SITL_UAVS} UAVs (one MAVLink system id each, "
+                f"1..{MAX_SITL_UAVS}), got {n}; `gcs simulate` takes more",
+            )
+        ]
+    return []
 
 
 class SitlError(RuntimeError):
-    """The run could not start (a child failed to come up) or lost its simulator."""
+    """The run could not start (a child failed to come up) or lost its simulator.
+
+    ``code`` is the reason code metrics.json gives it (:mod:`gcs.results.status`).
+    """
+
+    def __init__(self, message: str, code: str = "sim_error") -> None:
+        super().__init__(message)
+        self.code = code
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,6 +167,8 @@ class SitlRun:
     on_progress: Callable[[LiveStatus], None] | None = None
     status: LiveStatus = field(default_factory=LiveStatus)
     counters: dict[str, int] = field(default_factory=dict)
+    reasons: tuple[Reason, ...] = ()
+    """What went wrong (metrics.json's ``reasons``), once :meth:`run` has returned or raised."""
 
     def run(self) -> EngineResult:
         """Run, write the results folder, stop everything; the result (partial on Ctrl-C)."""
@@ -151,6 +178,16 @@ class SitlRun:
         finally:
             runner.shutdown()
             self.counters = dict(runner.counters)
+            self.reasons = tuple(runner.reasons)
+
+
+def auth_rejected(counters: dict[str, int]) -> int:
+    """Frames refused for failing authentication, over the whole run: the counters named
+    ``auth_rejected`` or ending in ``_auth_rejected`` (the ground station's own, and each
+    agent's from its final report). Any is an outsider's traffic: the run is degraded."""
+    return sum(
+        int(v) for k, v in counters.items() if k == "auth_rejected" or k.endswith("_auth_rejected")
+    )
 
 
 def _free_port() -> int:
@@ -192,8 +229,12 @@ class _Runner:
         self.on_progress = on_progress
         self.status = status
         self.counters: dict[str, int] = {}
+        self.reasons: list[Reason] = []
+        """Everything that went wrong that the scenario did not ask for, in order."""
         s = scenario
         self.n = s.swarm.uavs
+        for problem in sitl_problems(s):
+            raise SitlError(f"{problem.paths[0]}: {problem.message}")
         self.params = agent_params_from_scenario(s)
         self.dt = s.run.physics_dt_s
         self.end = s.run.duration_s if options.duration_s is None else options.duration_s
@@ -390,8 +431,9 @@ class _Runner:
             child = self.children.children["fw-sim"]
             if child.returncode is not None:
                 raise SitlError(
-                    f"fw-sim exited with status {child.returncode} before it was ready: "
-                    f"{self.children.tail('fw-sim', 3)}"
+                    f"fw-sim exited with {describe_exit(child.returncode)} before it was "
+                    f"ready: {self.children.tail('fw-sim', 3)}",
+                    "fw_sim_exited",
                 )
             time.sleep(0.05)
         raise SitlError(f"fw-sim not ready after {timeout_s:.0f} s (log: {self.sitl_dir})")
@@ -410,17 +452,24 @@ class _Runner:
                 if node is not None and node in waiting:
                     waiting.discard(node)
                     self._fail(node, 0.0, "crash", kill_vehicle=True)
+                    how = describe_exit(child.returncode)
                     log.error(
-                        "%s exited (status %s) before it was ready: %s",
+                        "%s exited (%s) before it was ready: %s",
                         child.name,
-                        child.returncode,
+                        how,
                         self.children.tail(child.name, 3),
                     )
+                    self._incident("uav_not_ready", f"{child.name} exited with {how} at start-up")
                 elif child.name == "fw-sim":
-                    raise SitlError(f"fw-sim exited: {self.children.tail('fw-sim', 3)}")
+                    raise SitlError(
+                        f"fw-sim exited with {describe_exit(child.returncode)} at start-up: "
+                        f"{self.children.tail('fw-sim', 3)}",
+                        "fw_sim_exited",
+                    )
         for node in sorted(waiting):
             log.error("uav%03d not ready after %.0f s: stopped", node, timeout_s)
             self._fail(node, 0.0, "crash", kill_vehicle=True)
+            self._incident("uav_not_ready", f"uav{node:03d} not ready after {timeout_s:.0f} s")
         if not any(u.live for u in self.uavs.values()):
             raise SitlError(f"no agent came up (logs: {self.sitl_dir})")
 
@@ -447,11 +496,13 @@ class _Runner:
         except KeyboardInterrupt:
             partial = True
             log.warning("stopped at t = %.1f s: the results are partial", self.t)
+            self._incident("interrupted", f"stopped by Ctrl-C or SIGTERM at t = {self.t:.1f} s")
         except SitlError as err:
             if not self.uavs:
                 raise  # nothing started: nothing to write
             partial, error = True, err
             log.error("run stopped at t = %.1f s: %s", self.t, err)
+            self._incident(err.code, f"run stopped at t = {self.t:.1f} s: {err}")
         result = self._finish(partial)
         if error is not None:
             raise error
@@ -498,9 +549,12 @@ class _Runner:
             try:
                 data, _ = self.fw_sock.recvfrom(256)
             except TimeoutError:
-                if self.children.children["fw-sim"].returncode is not None:
+                code = self.children.children["fw-sim"].returncode
+                if code is not None:
                     raise SitlError(
-                        f"fw-sim exited at t = {t:.1f} s: {self.children.tail('fw-sim', 3)}"
+                        f"fw-sim exited with {describe_exit(code)} at t = {t:.1f} s: "
+                        f"{self.children.tail('fw-sim', 3)}",
+                        "fw_sim_exited",
                     ) from None
                 self.fw_sock.sendto(msg, self.fw_addr)
                 continue
@@ -532,6 +586,9 @@ class _Runner:
                 return
             acks = self._phase(PhaseKind.DELIVER, t, nodes=self._hearers(acks))
         log.error("control frames still echoing after %d rounds at t = %.3f", MAX_ROUNDS, t)
+        if not any(r.code == "echo_limit" for r in self.reasons):
+            self._incident("echo_limit", f"control frames still echoing at t = {t:.3f} s")
+        self.counters["echo_limit"] = self.counters.get("echo_limit", 0) + 1
 
     def _hearers(self, acks: dict[int, Ack]) -> tuple[int, ...]:
         """Who can have heard the control frames of a phase: the unicasts' destinations and
@@ -587,6 +644,12 @@ class _Runner:
                 for node in sorted(waiting):
                     log.error("uav%03d did not answer phase %d in time: stopped", node, self.seq)
                     self._fail(node, t, "hung", kill_vehicle=True)
+                    self._incident(
+                        "uav_hung",
+                        f"uav{node:03d} did not answer phase {self.seq} within "
+                        f"{self.o.ack_timeout_s:g} s at t = {t:.1f} s: failed by the ground "
+                        "station",
+                    )
                 waiting.clear()
         self._account(acks)
         return acks
@@ -703,19 +766,26 @@ class _Runner:
 
     def _check_children(self, t: float) -> None:
         for child in self.children.exited():
+            how = describe_exit(child.returncode)
             if child.name == "fw-sim":
                 raise SitlError(
-                    f"fw-sim exited at t = {t:.1f} s: {self.children.tail('fw-sim', 3)}"
+                    f"fw-sim exited with {how} at t = {t:.1f} s: {self.children.tail('fw-sim', 3)}",
+                    "fw_sim_exited",
                 )
             node = self._node_of(child.name)
             if node is not None and self.uavs[node].live:
                 log.error(
-                    "%s exited with status %s at t = %.1f s: counted as a UAV failure",
+                    "%s exited with %s at t = %.1f s: counted as a UAV failure",
                     child.name,
-                    child.returncode,
+                    how,
                     t,
                 )
                 self._fail(node, t, "crash", kill_vehicle=True)
+                self._incident("uav_crashed", f"{child.name} exited with {how} at t = {t:.1f} s")
+
+    def _incident(self, code: str, detail: str) -> None:
+        """Something the scenario did not ask for went wrong: it sets the run's status."""
+        self.reasons.append(Reason(code, detail))
 
     def _fail(self, node: int, t: float, reason: str, *, kill_vehicle: bool) -> None:
         uav = self.uavs[node]
@@ -750,6 +820,14 @@ class _Runner:
         if missing:
             self.counters["reports_missing"] = len(missing)
             log.warning("no final report from %d agent(s): %s", len(missing), missing)
+        # A crashed or hung agent cannot report (its reason says so already); any other
+        # missing report is an agent lost at the end.
+        unexplained = [
+            u.node for u in self.uavs.values() if u.report is None and u.reason in (None, "failure")
+        ]
+        if unexplained and not partial:
+            names = ", ".join(f"uav{k:03d}" for k in unexplained)
+            self._incident("reports_missing", f"no final report from {names}")
         ledger = PacketLedger(self.window)
         control: dict[str, int] = {}
         counters: dict[str, int] = dict(self.counters)
@@ -769,6 +847,9 @@ class _Runner:
             for key, v in self.monitor.counters.items():
                 counters[f"monitor_{key}"] = counters.get(f"monitor_{key}", 0) + v
         self.counters = counters
+        rejected = auth_rejected(counters)
+        if rejected:
+            self._incident("auth_rejected", f"{rejected} frame(s) failed authentication")
         failures = {u.node: t for u in self.uavs.values() if (t := u.failed_at) is not None}
         self.records.sort(key=lambda r: (r.time_s, r.node_id))
         routing = routing_metrics(
@@ -807,7 +888,7 @@ class _Runner:
                     "reports_missing": missing,
                 }
             }
-            write_run(self.out, self.s, [result], partial, more)
+            write_run(self.out, self.s, [result], partial, more, self.reasons)
         return result
 
     def _snapshot(self) -> dict[str, Any] | None:

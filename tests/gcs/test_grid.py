@@ -148,10 +148,18 @@ def test_grid_files_from_every_point(tmp_path: Path) -> None:
         GRID_JSON, GRID_CSV, PDR_VS_RATE_PNG, RB_RU_BARS_PNG,
     }  # fmt: skip
     doc = json.loads((tmp_path / GRID_JSON).read_text())
-    assert set(doc) == {"format_version", "partial", "scenario", "seeds", "points"}
+    assert set(doc) == {
+        "format_version",
+        "partial",
+        "status",
+        "reasons",
+        "scenario",
+        "seeds",
+        "points",
+    }
     assert (doc["format_version"], doc["partial"], doc["seeds"]) == (1, False, [1, 2])
     first = doc["points"][0]
-    assert set(first) == {"scheme", "rate_mbps", "dir", "partial", "summary"}
+    assert set(first) == {"scheme", "rate_mbps", "dir", "partial", "status", "reasons", "summary"}
     assert (first["scheme"], first["rate_mbps"], first["dir"]) == ("pipe", 1.0, "pipe-1Mbps")
     # PDR 90 and 92 over seeds 1, 2: mean 91, ci95 = 12.706 * sqrt(2) / sqrt(2).
     assert first["summary"]["pdr"]["mean"] == pytest.approx(91.0)

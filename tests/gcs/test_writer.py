@@ -98,7 +98,17 @@ def test_writes_every_file_and_nothing_else(tmp_path: Path, seeds: list[SeedMetr
 def test_metrics_json_has_the_documented_shape(tmp_path: Path, seeds: list[SeedMetrics]) -> None:
     write_results(tmp_path, scenario=TINY_SCENARIO, seeds=seeds, partial=False, extra={"cmd": "x"})
     doc = read_json(tmp_path / METRICS_JSON)
-    assert set(doc) == {"format_version", "partial", "scenario", "seeds", "summary", "extra"}
+    assert set(doc) == {
+        "format_version",
+        "partial",
+        "status",
+        "reasons",
+        "scenario",
+        "seeds",
+        "summary",
+        "extra",
+    }
+    assert doc["status"] == "ok" and doc["reasons"] == []
     assert doc["format_version"] == FORMAT_VERSION == 1
     assert doc["partial"] is False
     assert doc["scenario"] == TINY_SCENARIO

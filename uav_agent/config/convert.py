@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-import math
 import types
 import typing
 from collections.abc import Callable, Mapping
@@ -82,7 +81,7 @@ def build(cls: type[T], data: object, path: str, origin: Origin) -> T:
 
 def expectation(hint: Any, param: Param | None) -> str:
     """What a field takes, in words: ``"an integer >= 1"``, ``"one of aodv, pipe"``."""
-    rng = param.range_text() if param else ""
+    rng = (param or _NO_PARAM).range_text()
     suffix = f" {rng}" if rng else ""
     if hint is bool:
         return "true or false"
@@ -143,7 +142,7 @@ def _convert(
             raise refuse()
         if hint is int and not isinstance(value, int):
             raise refuse()
-        if not math.isfinite(value) or not (param or _NO_PARAM).admits(value):
+        if not (param or _NO_PARAM).admits(value):  # NaN, inf and the bounds
             raise refuse()
         return value if hint is int else float(value)
     if hint is str:

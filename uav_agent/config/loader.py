@@ -12,9 +12,10 @@ expected an integer >= 1, got 'thirty'``.
 from __future__ import annotations
 
 import copy
+import itertools
 import logging
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -22,11 +23,13 @@ import yaml
 
 from uav_agent.config.convert import build
 from uav_agent.config.errors import ScenarioError
+from uav_agent.config.params import Problem
 from uav_agent.config.render import scenario_to_dict
 from uav_agent.config.schema import Scenario
 
 __all__ = [
     "OVERRIDE_SOURCE",
+    "Check",
     "load_scenario",
     "parse_override",
     "read_yaml",
@@ -94,11 +97,25 @@ class _Provenance:
 
 
 def read_yaml(path: Path, source: str) -> dict[str, Any]:
-    """One scenario file as a mapping (empty file: empty mapping)."""
+    """One scenario file as a mapping.
+
+    Refused (one line each): a file that cannot be read, is not UTF-8, is not YAML, is empty
+    (or only comments: a truncated or wrong file, which would otherwise run the defaults),
+    or whose top level is not a mapping.
+    """
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as exc:
         raise ScenarioError(source, "", f"cannot read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        row = raw[: exc.start].count(b"\n") + 1
+        raise ScenarioError(
+            source,
+            "",
+            f"not UTF-8 text: byte 0x{raw[exc.start]:02x} at line {row} (offset {exc.start})",
+        ) from None
     try:
         data = yaml.load(text, Loader=_Loader)  # _Loader is a SafeLoader
     except yaml.MarkedYAMLError as exc:
@@ -107,8 +124,14 @@ def read_yaml(path: Path, source: str) -> dict[str, Any]:
         raise ScenarioError(source, "", f"invalid YAML: {line}{exc.problem}") from None
     except yaml.YAMLError as exc:
         raise ScenarioError(source, "", f"invalid YAML: {exc}") from None
+    except (ValueError, OverflowError, RecursionError) as exc:
+        # A scalar YAML resolves but Python cannot build (a date 2024-13-45), or nesting
+        # deeper than the stack.
+        raise ScenarioError(source, "", f"invalid YAML value: {exc}") from None
     if data is None:
-        return {}
+        raise ScenarioError(
+            source, "", "empty file: a scenario needs at least `extends: defaults.yaml`"
+        )
     if not isinstance(data, dict):
         raise ScenarioError(
             source, "", f"expected a mapping at top level, got {type(data).__name__}"
@@ -128,18 +151,26 @@ def parse_override(text: str) -> tuple[str, object]:
         raise ScenarioError(OVERRIDE_SOURCE, key, "extends can only be used in files")
     try:
         value = yaml.load(raw, Loader=_Loader)  # _Loader is a SafeLoader
-    except yaml.YAMLError:
+    except (yaml.YAMLError, ValueError, OverflowError, RecursionError):
         raise ScenarioError(OVERRIDE_SOURCE, key, f"cannot read value {raw!r} as YAML") from None
     return key, value
 
 
-def load_scenario(path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
+Check = Callable[[Scenario], Iterable[Problem]]
+"""A caller's own constraints on a valid scenario (e.g. ``gcs run``'s 255-vehicle limit)."""
+
+
+def load_scenario(
+    path: str | Path, overrides: Iterable[str] = (), *, checks: Iterable[Check] = ()
+) -> Scenario:
     """Load, merge and validate a scenario file and ``KEY=VALUE`` overrides.
 
-    Raises :class:`ScenarioError` (one line: file, dotted field, reason) on any problem.
+    ``checks`` add a command's own limits; their problems are reported like the schema's,
+    blaming the file or ``--set`` that gave the value. Raises :class:`ScenarioError` (one
+    line: file, dotted field, reason) on any problem.
     """
     layers = [(source, data) for source, data in _chain(Path(path), str(path))]
-    return _resolve(scenario_to_dict(Scenario()), layers, overrides)
+    return _resolve(scenario_to_dict(Scenario()), layers, overrides, checks)
 
 
 def scenario_from_dict(
@@ -184,6 +215,7 @@ def _resolve(
     base: dict[str, Any],
     layers: list[tuple[str, dict[str, Any]]],
     overrides: Iterable[str],
+    checks: Iterable[Check] = (),
 ) -> Scenario:
     provenance = _Provenance()
     tree = base
@@ -197,7 +229,7 @@ def _resolve(
         assert isinstance(nested, dict)
         _merge(tree, nested, "", index, OVERRIDE_SOURCE, provenance)
     scenario = build(Scenario, tree, "", provenance.source)
-    for problem in scenario.problems():
+    for problem in itertools.chain(scenario.problems(), *(check(scenario) for check in checks)):
         source = provenance.latest(problem.paths)
         raise ScenarioError(source, problem.paths[0], problem.message)
     for warning in scenario.warnings():

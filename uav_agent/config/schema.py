@@ -25,7 +25,11 @@ from uav_agent.config.sections import (
 )
 from uav_agent.config.targets import Position
 
-__all__ = ["SCHEME_MOBILITY", "Scenario"]
+__all__ = ["MAX_MAP_CELLS", "SCHEME_MOBILITY", "Scenario"]
+
+MAX_MAP_CELLS = 1_000_000
+"""Cells of the map grid at most (the paper's map has 3600): every UAV holds a pheromone map
+of them, so a map of 1e12 cells is refused here rather than by a failed allocation."""
 
 SCHEME_MOBILITY: dict[RoutingScheme, MobilityModel] = {
     RoutingScheme.AODV: MobilityModel.BS_CAP,
@@ -128,6 +132,14 @@ class Scenario:
 
     def _world_problems(self) -> Iterator[Problem]:
         world = self.world
+        cells = (world.width_m / world.cell_m) * (world.height_m / world.cell_m)
+        if cells > MAX_MAP_CELLS:
+            yield Problem(
+                ("world.cell_m", "world.width_m", "world.height_m"),
+                f"the map would have {cells:.3g} cells, more than {MAX_MAP_CELLS}: "
+                "larger cells or a smaller map",
+            )
+            return
         for axis, extent in (("width_m", world.width_m), ("height_m", world.height_m)):
             cells = extent / world.cell_m
             if not math.isclose(cells, round(cells), abs_tol=1e-9):

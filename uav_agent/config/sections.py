@@ -98,9 +98,16 @@ class WorldConfig:
 class SwarmConfig:
     """The UAVs: number, constant airspeed and altitude, launch area, turn performance."""
 
-    uavs: Annotated[int, Param("1", "Number of UAVs, BS not included (paper: 30 or 50).", ge=1)] = (
-        30
-    )
+    uavs: Annotated[
+        int,
+        Param(
+            "1",
+            "Number of UAVs, BS not included (paper: 30 or 50). The engine takes up to 1000; "
+            "`gcs run` up to 255, one MAVLink system id each.",
+            ge=1,
+            le=1000,
+        ),
+    ] = 30
     speed_mps: Annotated[
         float, Param("m/s", "Constant airspeed of every UAV (paper: 20 or 40 m/s).", gt=0, le=100)
     ] = 20.0
@@ -223,7 +230,8 @@ class RunConfig:
         ),
     ] = 0.2
     seed: Annotated[
-        int, Param("1", "Seed of the run; every random stream derives from it.", ge=0)
+        int,
+        Param("1", "Seed of the run; every random stream derives from it.", ge=0, le=2**32 - 1),
     ] = 1
     repetitions: Annotated[
         int,
