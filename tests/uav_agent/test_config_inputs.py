@@ -32,7 +32,7 @@ def numeric_leaves(cls: type = Scenario, prefix: str = "") -> list[tuple[str, ty
     out: list[tuple[str, typing.Any]] = []
     for f in schema_fields(cls):
         path = f"{prefix}{f.name}"
-        if dataclasses.is_dataclass(f.hint):
+        if isinstance(f.hint, type) and dataclasses.is_dataclass(f.hint):
             out += numeric_leaves(f.hint, path + ".")
             continue
         flat = repr(f.hint)
