@@ -25,8 +25,11 @@ class RunWatcher:
     written buffered: they only show the clock late.)
     """
 
-    def __init__(self, argv: list[str]) -> None:
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    def __init__(self, argv: list[str], *, new_session: bool = False) -> None:
+        # new_session: a signal sent to the run goes to the ground station alone.
+        self.proc = subprocess.Popen(
+            argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=new_session
+        )
         self._err = bytearray()
         self._lock = threading.Lock()
         self._reader = threading.Thread(target=self._read, daemon=True)

@@ -239,32 +239,25 @@ def test_scenario_failures_stop_the_drawn_agent_and_vehicle_at_their_time(tmp_pa
 
 
 def test_ctrl_c_on_gcs_run_stops_everything_and_writes_partial_results(tmp_path: Path) -> None:
-    import subprocess
     import sys
-    import time
+
+    from tests.sitl.progress import RunWatcher
 
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "run", SCENARIO, "--out", str(out), "--quiet"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        start_new_session=True,  # the signal goes to the ground station alone
+    run = RunWatcher(
+        [sys.executable, "-m", "gcs.cli", "run", SCENARIO, "--out", str(out)], new_session=True
     )
     try:
-        deadline = time.monotonic() + 120
-        # Running: every agent has been started and the clock has moved.
-        while not (out / "sitl" / "uav005.log").exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        time.sleep(4.0)
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=90)
+        # Running: the clock has moved (as its live line shows, whatever the machine's load).
+        run.wait_for_sim_time(2.0)
+        run.proc.send_signal(signal.SIGINT)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 130, err.decode()
+        code, _, err = run.finish()
+    assert code == 130, err
     metrics = _metrics(out)
     assert metrics["partial"] is True
+    assert metrics["status"] == "partial"
+    assert [r["code"] for r in metrics["reasons"]] == ["interrupted"]
     assert 0 < metrics["extra"]["sim_time_s"]["1"] < 300
     assert _orphans(str(out)) == []
 
