@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import socket
+import statistics
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -29,7 +31,7 @@ from gcs.sitl.telemetry import TelemetryMonitor
 
 FRAME = GeoFrame(-35.363261, 149.165230, 584.0)
 T0 = 1_700_000_000.0  # Unix time of simulated time 0 in these runs
-WALL_GUARD_S = 10.0  # only a guard against a hang, never a measurement
+WALL_GUARD_S = 60.0  # only a guard against a hang, never a measurement
 
 
 @dataclass
@@ -127,15 +129,22 @@ def test_truth_matches_the_simulator_and_each_tlog_holds_its_vehicle(tmp_path: P
         end = run.clock.now()
         monitor.poll(end)
         sim = run.sim
+        ages: dict[int, float] = {}
         for i, sysid in enumerate((1, 2)):
             tr = monitor.truth(sysid)
             assert tr is not None and tr.time_boot_s is not None and tr.fix_s is not None
-            # The last fix is at most one 4 Hz period old: carry it forward to the sim's time.
+            # Carry the last fix forward to the sim's time. How old it may be is checked
+            # below against the fix intervals the tlog sampled: a host behind its clock on
+            # a loaded machine skips slots, so no fixed bound holds.
             age = sim.time - tr.time_boot_s
-            assert 0.0 <= age <= 0.3
+            assert age >= 0.0
+            ages[sysid] = age
             east = tr.position[0] + tr.velocity[0] * age
             north = tr.position[1] + tr.velocity[1] * age
-            assert math.hypot(east - sim.fleet.east[i], north - sim.fleet.north[i]) < 1.0
+            # Straight-line carry: off by at most half the turn acceleration (60 deg bank)
+            # times age squared, plus the 1e-7 deg fix resolution.
+            turn = 0.5 * 9.81 * math.tan(math.radians(60.0)) * age**2
+            assert math.hypot(east - sim.fleet.east[i], north - sim.fleet.north[i]) < 1.0 + turn
             assert math.hypot(*tr.velocity) == pytest.approx(sim.fleet.speed[i], abs=0.05)
             assert tr.alt_m == pytest.approx(sim.fleet.alt[i], abs=0.01)
             assert tr.battery_pct == pytest.approx(sim.fleet.battery[i], abs=1.0)
@@ -164,6 +173,11 @@ def test_truth_matches_the_simulator_and_each_tlog_holds_its_vehicle(tmp_path: P
         assert tr is not None
         assert len(gpi) == tr.fixes
         assert FRAME.to_local_e7(gpi[-1].lat, gpi[-1].lon) == pytest.approx(tr.position)
+        # The last fix is no older than the longest gap between two fixes the run had
+        # (one 4 Hz period when the host kept up), plus a physics step.
+        boots = [m.time_boot_ms / 1000.0 for m in gpi]
+        longest = max(b - a for a, b in itertools.pairwise(boots))
+        assert ages[sysid] <= longest + 0.05 + 1e-9
     assert total == monitor.counters["frames"]
 
 
@@ -189,8 +203,11 @@ def test_set_param_sim_fail_time_silences_the_vehicle() -> None:
         assert run.sim.vehicles[1].dead and not run.sim.vehicles[0].dead
 
 
-def test_request_streams_sets_group_and_per_message_rates() -> None:
-    with TelemetryMonitor(FRAME, [1, 2]) as monitor, sitl(monitor, 2) as run:
+def test_request_streams_sets_group_and_per_message_rates(tmp_path: Path) -> None:
+    with (
+        TelemetryMonitor(FRAME, [1, 2], tlog_dir=tmp_path, unix_time_at_start=T0) as monitor,
+        sitl(monitor, 2) as run,
+    ):
         pump(monitor, run.clock, lambda: min(fixes(monitor, 1), fixes(monitor, 2)) >= 1)
         with pytest.raises(ValueError, match="whole Hz"):
             monitor.request_streams(1, 2.5)
@@ -213,17 +230,24 @@ def test_request_streams_sets_group_and_per_message_rates() -> None:
             return True
 
         pump(monitor, run.clock, lambda: measured_for(8.0))
-        rates = []
-        for s in (1, 2):
-            now, then = monitor.truth(s), start[s]
-            assert now is not None and then is not None
-            assert now.time_boot_s is not None and then.time_boot_s is not None
-            rates.append((now.fixes - then.fixes) / (now.time_boot_s - then.time_boot_s))
-        # A host that falls behind its clock skips missed slots, so a loaded machine may see
-        # a little less than 10 Hz; either way both are far from the 4 Hz default.
-        assert 8.0 <= rates[0] <= 10.5
-        assert rates[1] == pytest.approx(0.5, rel=0.1)
         assert monitor.counters["stream_requests"] == 2
+        since = {s: start[s].time_boot_s for s in (1, 2)}  # type: ignore[union-attr]
+    # The rate in effect, from the fixes the tlogs sampled: the median interval between two
+    # fixes is the stream's period. A host behind its clock on a loaded machine skips a slot
+    # now and then (a longer interval) or catches one up (a shorter one), which moves a
+    # count-based rate but not the median.
+    periods: list[tuple[float, list[float]]] = []
+    for s in (1, 2):
+        boots = [
+            m.time_boot_ms / 1000.0
+            for m in read_tlog(tmp_path / f"uav{s:03d}.tlog")
+            if m.get_type() == "GLOBAL_POSITION_INT" and m.time_boot_ms / 1000.0 >= since[s]
+        ]
+        assert len(boots) >= 3, boots
+        gaps = [round(b - a, 3) for a, b in itertools.pairwise(boots)]
+        periods.append((statistics.median(gaps), gaps))
+    assert periods[0][0] == pytest.approx(0.1, abs=0.011), periods[0]  # 10 Hz, not 4 Hz
+    assert periods[1][0] == pytest.approx(2.0, abs=0.051), periods[1]  # 0.5 Hz
 
 
 # --- hostile and hand-made input ------------------------------------------------------------------

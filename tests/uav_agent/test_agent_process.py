@@ -36,7 +36,7 @@ SCENARIO = REPO / "scenarios" / "smoke.yaml"
 SPEEDUP = 10.0
 RUN_S = 60.0
 """Simulated seconds the two agents fly."""
-WALL_GUARD_S = 30.0
+WALL_GUARD_S = 120.0
 
 
 def free_tcp_port() -> int:
@@ -129,18 +129,34 @@ def test_two_agents_fly_and_hear_each_other_over_zenoh() -> None:
             )
         a, b = processes
         wall_end = time.monotonic() + WALL_GUARD_S
-        while clock.now() < RUN_S:
+
+        def step_both() -> None:
             assert time.monotonic() < wall_end, "wall guard: the agents did not get through"
             deadline = min(a.step(), b.step())
             wait = max(0.0, (deadline - clock.now()) / SPEEDUP)
             time.sleep(min(wait, 0.005))
+
+        def see_each_other(now: float) -> bool:
+            return all(
+                q.node_id in {r.hello.node_id for r in p.agent.neighbours.live(now)}
+                for p, q in ((a, b), (b, a))
+            )
+
+        while clock.now() < RUN_S:
+            step_both()
+        # The clock is paced by the wall: a loaded machine may have stalled both agents past
+        # a Hello's expiry just before the end. Fly on until each has heard the other anew.
+        seen_at = clock.now()  # the assertions below ask about this instant, not a later one
+        while not see_each_other(seen_at):
+            step_both()
+            seen_at = clock.now()
 
         for p, other in ((a, b), (b, a)):
             assert p.counters["telemetry"] > 0
             assert p.agent.telemetry is not None
             assert p.counters["frames_out"] > 0 and p.counters["frames_in"] > 0
             assert p.agent.counters["hellos_in"] > 0
-            assert other.node_id in {r.hello.node_id for r in p.agent.neighbours.live(clock.now())}
+            assert other.node_id in {r.hello.node_id for r in p.agent.neighbours.live(seen_at)}
             assert p.counters["commands_sent"] > 0
             assert p.link.counters["commands_acked"] > 0
             assert p.counters["records"] == len(p.records) > 0

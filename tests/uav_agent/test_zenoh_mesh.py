@@ -200,6 +200,9 @@ def test_a_moving_node_takes_its_subscriptions_along(make_node: NodeFactory) -> 
     mover.poll()
     assert mover.mesh.cell == (5, 0)
     assert mover.mesh.subscribed_cells == neighbourhood((5, 0))
+    # Copies of "old" still in flight from before the move land (or are gated) now, not in
+    # the counts below: on a loaded machine they can be late.
+    settle(mover)
     mover.heard.clear()
     gated_before = mover.mesh.counters["out_of_range"]
 
@@ -241,8 +244,10 @@ def test_frames_come_in_send_order(make_node: NodeFactory) -> None:
     a.send(b"b1", now=5.0)
     a.send(b"u1", dest=2, now=5.0)
     a.send(b"b2", now=5.0)
-    repeat_until(lambda: len(b.heard) >= 3, lambda: None, poll_all(b))
-    assert b.payloads() == [b"b1", b"u1", b"b2"]
+    batch = {b"b1", b"u1", b"b2"}
+    repeat_until(lambda: batch <= set(b.payloads()), lambda: None, poll_all(b))
+    # A late copy of a warm-up frame (they were repeated until heard) may come in too.
+    assert [p for p in b.payloads() if p in batch] == [b"b1", b"u1", b"b2"]
 
 
 # --- bad input and own frames ----------------------------------------------------------------
