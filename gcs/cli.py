@@ -255,7 +255,7 @@ def _grid(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         schemes = grid.parse_schemes(args.schemes)
         rates = grid.parse_rates(args.rates)
     except ValueError as exc:
-        parser.error(str(exc))
+        return refuse(str(exc))
     try:
         points = grid.plan_grid(args.scenario, schemes, rates, args.overrides)
     except ScenarioError as exc:

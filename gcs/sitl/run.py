@@ -886,6 +886,7 @@ class _Runner:
                         if u.failed_at is not None
                     },
                     "reports_missing": missing,
+                    "auth_rejected": rejected,
                 }
             }
             write_run(self.out, self.s, [result], partial, more, self.reasons)

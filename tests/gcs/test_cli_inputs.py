@@ -108,3 +108,21 @@ def test_gcs_run_refuses_a_base_port_without_room_for_every_vehicle(tmp_path: Pa
     )
     line = refused("run", SITL, "--speedup", "nan", "--out", str(tmp_path / "r"))
     assert line.startswith("--speedup: expected a positive number")
+
+
+def test_each_command_s_help_lists_its_exit_codes() -> None:
+    for command in ("simulate", "grid", "run"):
+        out = subprocess.run(
+            [*GCS, command, "--help"], capture_output=True, text=True, timeout=60, check=False
+        )
+        assert out.returncode == 0
+        text = out.stdout
+        assert "exit status" in text, command
+        for code, status in (("0", "ok"), ("1", "failed"), ("2", "refused"), ("3", "degraded")):
+            assert f"  {code}    {status}" in text, (command, code)
+        assert "130  partial" in text, command
+
+
+def test_grid_refuses_a_bad_rate_in_one_line(tmp_path: Path) -> None:
+    line = refused("grid", SMOKE, "--schemes", "pipe", "--rates", "1,nan", "--out", str(tmp_path))
+    assert line == "--rates: 'nan' is not a finite number"

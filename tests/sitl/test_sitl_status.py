@@ -45,6 +45,7 @@ def test_a_clean_run_is_ok_and_exits_0(tmp_path: Path) -> None:
     assert code == 0, stderr
     doc = _metrics(out)
     assert (doc["status"], doc["reasons"], doc["partial"]) == ("ok", [], False)
+    assert doc["extra"]["sitl"]["auth_rejected"] == 0  # no outsider's frame refused
     assert "status ok" in stdout
     assert "Traceback" not in stderr
 
