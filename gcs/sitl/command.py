@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import signal
+import socket
 import sys
 from pathlib import Path
 from types import FrameType
@@ -136,6 +138,10 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
             f"--base-port: expected a port in [1024, {65536 - n}] ({n} vehicle ports "
             f"from it), got {args.base_port}"
         )
+    if args.zenoh is not None:
+        problem = endpoint_problem(args.zenoh)
+        if problem:
+            return refuse(f"--zenoh: {problem}")
     out = args.out or Path("results") / f"{scenario.name}-sitl"
     try:
         for folder in (out, out / "sitl", out / "tlogs"):
@@ -199,6 +205,36 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
     for reason in run.reasons:
         print(f"gcs: {reason.code}: {reason.detail}", file=sys.stderr)
     return exit_code(status)
+
+
+_ENDPOINT = re.compile(
+    r"(?P<proto>tcp|udp)/(?P<host>\[[0-9A-Fa-f:.]+\]|[^\s/:\[\]]+):(?P<port>\d+)"
+)
+
+
+def endpoint_problem(endpoint: str) -> str:
+    """What is wrong with a router endpoint for ``--zenoh`` (``""`` if nothing).
+
+    The form is ``tcp/HOST:PORT`` (or ``udp/``); a port taken on this host is refused here,
+    before the router would fail on it with the run half started.
+    """
+    m = _ENDPOINT.fullmatch(endpoint)
+    if m is None:
+        return f"expected an endpoint like tcp/127.0.0.1:7447, got {endpoint!r}"
+    port = int(m["port"])
+    if not 1 <= port <= 65535:
+        return f"port {port} is not in [1, 65535]"
+    host = m["host"].strip("[]")
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    kind = socket.SOCK_STREAM if m["proto"] == "tcp" else socket.SOCK_DGRAM
+    try:
+        with socket.socket(family, kind) as probe:
+            # As a listener would: a port left in TIME_WAIT by an earlier run is free.
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            probe.bind((host, port))
+    except OSError as exc:
+        return f"cannot listen on {host}:{port}: {exc.strerror or exc}"
+    return ""
 
 
 def _interrupt(signum: int, frame: FrameType | None) -> None:

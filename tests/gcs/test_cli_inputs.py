@@ -4,6 +4,7 @@ refused with exit 2 and one line on stderr naming the file and field, before any
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -126,3 +127,17 @@ def test_each_command_s_help_lists_its_exit_codes() -> None:
 def test_grid_refuses_a_bad_rate_in_one_line(tmp_path: Path) -> None:
     line = refused("grid", SMOKE, "--schemes", "pipe", "--rates", "1,nan", "--out", str(tmp_path))
     assert line == "--rates: 'nan' is not a finite number"
+
+
+def test_gcs_run_refuses_a_zenoh_endpoint_it_cannot_listen_on(tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    assert refused("run", SITL, "--zenoh", "garbage", "--out", str(out)) == (
+        "--zenoh: expected an endpoint like tcp/127.0.0.1:7447, got 'garbage'"
+    )
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        line = refused("run", SITL, "--zenoh", f"tcp/127.0.0.1:{port}", "--out", str(out))
+    assert line.startswith(f"--zenoh: cannot listen on 127.0.0.1:{port}: ")
+    assert not out.exists()
