@@ -785,7 +785,7 @@ class _Runner:
 
     def _incident(self, code: str, detail: str) -> None:
         """Something the scenario did not ask for went wrong: it sets the run's status."""
-        self.reasons.append(Reason(code, detail))
+        self.reasons.append(Reason(code, " ".join(detail.split())))  # one line (a log tail)
 
     def _fail(self, node: int, t: float, reason: str, *, kill_vehicle: bool) -> None:
         uav = self.uavs[node]
