@@ -19,8 +19,10 @@ A phase ends when every live node has acknowledged it (:mod:`uav_agent.sitl.prot
 Failures: a UAV drawn to fail (the same draw as the engine's) dies in fw-sim at its time
 (``fail_time_s`` in the layout) and its agent is stopped at the first tick at or after it; an
 agent that crashes or stops answering counts as a failure, its vehicle is killed, and the run
-goes on. Ctrl-C (or SIGTERM) ends the run at the current tick: the nodes still send their
-reports and the results are written, marked partial. Every child is stopped on every exit.
+goes on, its status ``degraded`` (metrics.json ``status`` and ``reasons``: see
+:mod:`gcs.results.status`). Ctrl-C (or SIGTERM) ends the run at the current tick: the nodes
+still send their reports and the results are written, marked partial. Every child is stopped
+on every exit.
 """
 
 from __future__ import annotations
