@@ -34,11 +34,11 @@ world:
 
 # The UAVs: number, constant airspeed and altitude, launch area, turn performance.
 swarm:
-  # Number of UAVs, BS not included (paper: 30 or 50). The engine takes up to 1000; `gcs run` up
-  # to 255, one MAVLink system id each.
-  uavs: 30  # [-] in [1, 1000]
-  # Constant airspeed of every UAV (paper: 20 or 40 m/s).
-  speed_mps: 20.0  # [m/s] in (0, 100]
+  # Number of UAVs, BS not included (paper: 30 or 50); at most 255, as each is a MAVLink system
+  # id (1..255), in the engine's vehicle models as in `gcs run`.
+  uavs: 30  # [-] in [1, 1000000000]
+  # Constant airspeed of every UAV (paper: 20 or 40 m/s); ArduPlane's AIRSPEED_CRUISE range.
+  speed_mps: 20.0  # [m/s] in [5, 100]
   # Constant flight altitude above the local frame's zero.
   altitude_m: 300.0  # [m] in (0, 10000]
   # Centre (east, north) of the launch box, near the BS.
@@ -46,9 +46,10 @@ swarm:
   # Half width (east, north) of the launch box; positions are uniform in it.
   launch_half_extent_m: [200.0, 200.0]  # [m] each in [0, 1000000]
   # Bank limit of a coordinated turn; turn rate = g tan(bank) / v (45 is conservative).
-  max_bank_deg: 60.0  # [deg] in (0, 80]
-  # Radius of the circle a target UAV or a relay loiters on.
-  loiter_radius_m: 100.0  # [m] in (0, 1000000]
+  max_bank_deg: 60.0  # [deg] in [1, 80]
+  # Radius of the circle a target UAV or a relay loiters on (at most 32767: ArduPilot's
+  # WP_LOITER_RAD, which the vehicle takes it as, is 16-bit).
+  loiter_radius_m: 100.0  # [m] in (0, 32767]
 
 # Where the targets are: a named set of the paper or explicit positions (not both).
 targets:
@@ -188,7 +189,7 @@ hello:
   # Extra silence allowed before the drop, so a late jittered Hello is no false drop.
   expiry_grace_s: 0.2  # [s] in [0, 86400]
   # Largest hop count to the BS a Hello announces (4-bit field); more = none.
-  max_hop_count: 15  # [hops] in [1, 1000000000]
+  max_hop_count: 15  # [hops] in [1, 254]
   # A route to the BS lapses when no newer BS sequence number arrived for this many Hello
   # periods (plus the jitter). 3 flaps on chains deeper than 4 hops.
   route_timeout_periods: 4  # [-] in [1, 1000000000]
@@ -208,7 +209,7 @@ routing:
   # Route cost weight of IL_R / (IL_min + alpha IL_R).
   w2: 0.5  # [-] in [0, 1]
   # Scaling of IL_R in the denominator of the IL cost term.
-  alpha: 0.3  # [-] in [0, 1000000000]
+  alpha: 0.3  # [-] in (0, 1000000000]
   # Only routes with HC_R <= HC_min + hc_slack are considered.
   hc_slack: 3  # [hops] in [0, 1000000000]
   # The pipe is the route's nodes and their neighbours within this.

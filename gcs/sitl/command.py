@@ -112,13 +112,13 @@ def add_run_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
 
 def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
     from gcs.cli import refuse, seed_problem
-    from gcs.sitl.run import LiveStatus, SitlError, SitlOptions, SitlRun, sitl_problems
+    from gcs.sitl.run import LiveStatus, SitlError, SitlOptions, SitlRun
 
     problem = seed_problem(args.seed)
     if problem:
         return refuse(problem)
     try:
-        scenario = load_scenario(args.scenario, overrides, checks=[sitl_problems])
+        scenario = load_scenario(args.scenario, overrides)
     except ScenarioError as exc:
         return refuse(str(exc))
     key = None

@@ -57,7 +57,8 @@ from gcs.sitl.monitor_thread import BackgroundMonitor
 from gcs.sitl.telemetry import TelemetryMonitor
 from uav_agent.adapters.zenoh_mesh import ZenohMesh, close_session, open_router
 from uav_agent.adapters.zenoh_sync import SyncServer
-from uav_agent.config import Problem, Scenario, dump_scenario_yaml
+from uav_agent.config import Scenario, dump_scenario_yaml
+from uav_agent.config.schema import MAX_UAVS
 from uav_agent.core.agent import Role
 from uav_agent.core.base_station import BaseStation
 from uav_agent.core.io import Record
@@ -77,23 +78,6 @@ SAMPLE_PERIOD_S = 1.0
 """How often the metrics sample the ground truth (the engine's default)."""
 MAX_ROUNDS = 1000
 """DELIVER rounds at one instant before the run gives up on an echo (logged)."""
-MAX_SITL_UAVS = 255
-"""UAVs a SITL run can fly: each vehicle is a MAVLink system id, 1..255 (0 is broadcast)."""
-
-
-def sitl_problems(scenario: Scenario) -> list[Problem]:
-    """``gcs run``'s own limits on a valid scenario (a loader check: one line, blamed on the
-    file or ``--set`` that gave the value, before anything starts)."""
-    n = scenario.swarm.uavs
-    if n > MAX_SITL_UAVS:
-        return [
-            Problem(
-                ("swarm.uavs",),
-                f"gcs run flies at most {MAX_SITL_UAVS} UAVs (one MAVLink system id each, "
-                f"1..{MAX_SITL_UAVS}), got {n}; `gcs simulate` takes more",
-            )
-        ]
-    return []
 
 
 class SitlError(RuntimeError):
@@ -235,8 +219,8 @@ class _Runner:
         """Everything that went wrong that the scenario did not ask for, in order."""
         s = scenario
         self.n = s.swarm.uavs
-        for problem in sitl_problems(s):
-            raise SitlError(f"{problem.paths[0]}: {problem.message}")
+        if self.n > MAX_UAVS:  # a Scenario built without the loader, which refuses it
+            raise SitlError(f"swarm.uavs: at most {MAX_UAVS} UAVs, one MAVLink system id each")
         self.params = agent_params_from_scenario(s)
         self.dt = s.run.physics_dt_s
         self.end = s.run.duration_s if options.duration_s is None else options.duration_s

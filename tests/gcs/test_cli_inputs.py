@@ -58,7 +58,7 @@ def test_scenario_files_that_are_not_scenarios(
         f"{files['forever']}: run.duration_s: expected a number in [0.001, 86400], got 1e+300"
     )
     assert refused(command, SMOKE, "--set", "swarm.speed_mps=.nan", "--out", str(out)) == (
-        "--set: swarm.speed_mps: expected a number in (0, 100], got nan"
+        "--set: swarm.speed_mps: expected a number in [5, 100], got nan"
     )
     assert not out.exists()
 
@@ -68,7 +68,7 @@ def test_gcs_run_names_the_255_vehicle_mavlink_limit_before_anything_starts(
 ) -> None:
     out = tmp_path / "r"
     line = refused("run", SITL, "--set", "swarm.uavs=256", "--out", str(out))
-    assert line.startswith("--set: swarm.uavs: gcs run flies at most 255 UAVs")
+    assert line.startswith("--set: swarm.uavs: at most 255 UAVs")
     assert "MAVLink system id" in line and "got 256" in line
     assert not out.exists()  # no results folder, so no router log, no child log
     wide = tmp_path / "wide.yaml"

@@ -240,7 +240,9 @@ def test_scenario_is_frozen_and_slotted() -> None:
 
 def test_wrong_type_names_file_and_field(scenario_dir: Path) -> None:
     path = write(scenario_dir, "c1.yaml", "extends: defaults.yaml\nswarm:\n  uavs: thirty\n")
-    assert refusal(path) == f"{path}: swarm.uavs: expected an integer in [1, 1000], got 'thirty'"
+    assert (
+        refusal(path) == f"{path}: swarm.uavs: expected an integer in [1, 1000000000], got 'thirty'"
+    )
 
 
 def test_unknown_key_names_file_and_field(scenario_dir: Path) -> None:
@@ -276,14 +278,14 @@ def test_unknown_enum_name_names_file_and_field(scenario_dir: Path) -> None:
 @pytest.mark.parametrize(
     ("line", "expected"),
     [
-        ("swarm:\n  uavs: true", "swarm.uavs: expected an integer in [1, 1000], got true"),
-        ("swarm:\n  uavs: 30.0", "swarm.uavs: expected an integer in [1, 1000], got 30.0"),
+        ("swarm:\n  uavs: true", "swarm.uavs: expected an integer in [1, 1000000000], got true"),
+        ("swarm:\n  uavs: 30.0", "swarm.uavs: expected an integer in [1, 1000000000], got 30.0"),
         ("mobility:\n  connectivity: 1", "mobility.connectivity: expected one of"),
         (
             "mobility:\n  oracle_connectivity: true",
             "mobility.oracle_connectivity: replaced by mobility.connectivity",
         ),
-        ("swarm:\n  speed_mps: .inf", "swarm.speed_mps: expected a number in (0, 100], got inf"),
+        ("swarm:\n  speed_mps: .inf", "swarm.speed_mps: expected a number in [5, 100], got inf"),
         ("swarm: 5", "swarm: expected a mapping, got 5"),
         ("name: 5", "name: expected a string, got 5"),
         (
@@ -308,7 +310,7 @@ def test_an_int_is_accepted_for_a_float(scenario_dir: Path) -> None:
 def test_the_file_that_gave_the_value_is_blamed(scenario_dir: Path) -> None:
     base = write(scenario_dir, "base.yaml", "extends: defaults.yaml\nswarm:\n  uavs: 0\n")
     child = write(scenario_dir, "child.yaml", "extends: base.yaml\nname: child\n")
-    assert refusal(child) == f"{base}: swarm.uavs: expected an integer in [1, 1000], got 0"
+    assert refusal(child) == f"{base}: swarm.uavs: expected an integer in [1, 1000000000], got 0"
     fixed = write(scenario_dir, "fixed.yaml", "extends: base.yaml\nswarm:\n  uavs: 3\n")
     assert load_scenario(fixed).swarm.uavs == 3
 
@@ -399,7 +401,7 @@ def test_set_overrides_apply() -> None:
 def test_set_overrides_are_validated_like_files() -> None:
     c1 = SCENARIOS / "c1.yaml"
     assert refusal(c1, ("swarm.uavs=thirty",)) == (
-        "--set: swarm.uavs: expected an integer in [1, 1000], got 'thirty'"
+        "--set: swarm.uavs: expected an integer in [1, 1000000000], got 'thirty'"
     )
     assert refusal(c1, ("routing.scheme=tcpipe",)).startswith(
         "--set: routing.scheme: expected one of aodv,"

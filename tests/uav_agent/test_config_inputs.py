@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from uav_agent.config import Problem, Scenario, ScenarioError, load_scenario
+from uav_agent.config import Scenario, ScenarioError, load_scenario
 from uav_agent.config.convert import schema_fields
 from uav_agent.config.params import MAX_MAGNITUDE, UNIT_CEILING, Param
 
@@ -143,19 +143,57 @@ def test_a_map_of_too_many_cells_is_refused_before_any_allocation() -> None:
     assert "cells, more than 1000000" in message
 
 
-def test_the_engine_takes_up_to_1000_uavs() -> None:
-    assert load_scenario(SMOKE, ["swarm.uavs=1000"]).swarm.uavs == 1000
-    assert "[1, 1000]" in refusal(SMOKE, ("swarm.uavs=1001",))
-
-
-def test_a_caller_check_is_blamed_on_the_layer_that_set_the_value() -> None:
-    def at_most_8(s: Scenario) -> list[Problem]:
-        n = s.swarm.uavs
-        return [Problem(("swarm.uavs",), f"at most 8, got {n}")] if n > 8 else []
-
-    # smoke.yaml says 10 UAVs; an override of 9 is blamed on --set.
-    assert refusal(SMOKE, checks=[at_most_8]) == f"{SMOKE}: swarm.uavs: at most 8, got 10"
-    assert refusal(SMOKE, ("swarm.uavs=9",), checks=[at_most_8]) == (
-        "--set: swarm.uavs: at most 8, got 9"
+def test_at_most_255_uavs_one_mavlink_system_id_each(tmp_path: Path) -> None:
+    assert load_scenario(SMOKE, ["swarm.uavs=255"]).swarm.uavs == 255
+    message = refusal(SMOKE, ("swarm.uavs=256",))
+    assert (
+        message
+        == "--set: swarm.uavs: at most 255 UAVs, one MAVLink system id each (1..255), got 256"
     )
-    assert load_scenario(SMOKE, ["swarm.uavs=8"], checks=[at_most_8]).swarm.uavs == 8
+    wide = tmp_path / "wide.yaml"
+    wide.write_text(f"extends: {SMOKE}\nswarm:\n  uavs: 300\n")
+    assert refusal(wide).startswith(f"{wide}: swarm.uavs: at most 255 UAVs")
+
+
+def _ends(param: Param, hint: typing.Any) -> list[float]:
+    """The extreme values a field admits (its bounds, or just inside an exclusive one)."""
+    out = []
+    for bound, inclusive, step in (
+        (*param._low(), 1.0),  # the bounds as the validator applies them
+        (*param._high(), -1.0),
+    ):
+        if inclusive:
+            out.append(bound)
+        else:
+            out.append(bound + step if hint is int else bound + step * max(1e-6, abs(bound) * 1e-6))
+    return [int(v) if hint is int else v for v in out]
+
+
+SCALARS = [(p, h) for p, h in NUMERIC if h in (int, float)]
+
+
+@pytest.mark.parametrize(("path", "hint"), SCALARS, ids=[p for p, _ in SCALARS])
+def test_every_value_the_schema_admits_builds_an_engine(path: str, hint: typing.Any) -> None:
+    # A bound the schema states but a parameter object below it refuses would pass the
+    # loader and then fail as a traceback when the run starts (it did: hello.max_hop_count
+    # above 254, routing.alpha 0, swarm.loiter_radius_m above ArduPilot's 16-bit limit).
+    from gcs.engine import SwarmEngine
+
+    field = next(f for f in _leaf_fields() if f[0] == path)
+    short = ["run.duration_s=4", "run.metrics_start_s=0", "run.metrics_end_s=4", "swarm.uavs=3"]
+    for value in _ends(field[1], hint):
+        try:
+            scenario = load_scenario(SMOKE, [*short, f"{path}={value!r}"])
+        except ScenarioError:
+            continue  # refused by a constraint between fields: one line, fine
+        SwarmEngine(scenario, 1)
+
+
+def _leaf_fields(cls: type = Scenario, prefix: str = "") -> list[tuple[str, Param]]:
+    out: list[tuple[str, Param]] = []
+    for f in schema_fields(cls):
+        if isinstance(f.hint, type) and dataclasses.is_dataclass(f.hint):
+            out += _leaf_fields(f.hint, f"{prefix}{f.name}.")
+        elif f.param is not None:
+            out.append((f"{prefix}{f.name}", f.param))
+    return out

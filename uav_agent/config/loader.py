@@ -12,10 +12,9 @@ expected an integer >= 1, got 'thirty'``.
 from __future__ import annotations
 
 import copy
-import itertools
 import logging
 import re
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -23,13 +22,11 @@ import yaml
 
 from uav_agent.config.convert import build
 from uav_agent.config.errors import ScenarioError
-from uav_agent.config.params import Problem
 from uav_agent.config.render import scenario_to_dict
 from uav_agent.config.schema import Scenario
 
 __all__ = [
     "OVERRIDE_SOURCE",
-    "Check",
     "load_scenario",
     "parse_override",
     "read_yaml",
@@ -156,21 +153,13 @@ def parse_override(text: str) -> tuple[str, object]:
     return key, value
 
 
-Check = Callable[[Scenario], Iterable[Problem]]
-"""A caller's own constraints on a valid scenario (e.g. ``gcs run``'s 255-vehicle limit)."""
-
-
-def load_scenario(
-    path: str | Path, overrides: Iterable[str] = (), *, checks: Iterable[Check] = ()
-) -> Scenario:
+def load_scenario(path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
     """Load, merge and validate a scenario file and ``KEY=VALUE`` overrides.
 
-    ``checks`` add a command's own limits; their problems are reported like the schema's,
-    blaming the file or ``--set`` that gave the value. Raises :class:`ScenarioError` (one
-    line: file, dotted field, reason) on any problem.
+    Raises :class:`ScenarioError` (one line: file, dotted field, reason) on any problem.
     """
     layers = [(source, data) for source, data in _chain(Path(path), str(path))]
-    return _resolve(scenario_to_dict(Scenario()), layers, overrides, checks)
+    return _resolve(scenario_to_dict(Scenario()), layers, overrides)
 
 
 def scenario_from_dict(
@@ -215,7 +204,6 @@ def _resolve(
     base: dict[str, Any],
     layers: list[tuple[str, dict[str, Any]]],
     overrides: Iterable[str],
-    checks: Iterable[Check] = (),
 ) -> Scenario:
     provenance = _Provenance()
     tree = base
@@ -229,7 +217,7 @@ def _resolve(
         assert isinstance(nested, dict)
         _merge(tree, nested, "", index, OVERRIDE_SOURCE, provenance)
     scenario = build(Scenario, tree, "", provenance.source)
-    for problem in itertools.chain(scenario.problems(), *(check(scenario) for check in checks)):
+    for problem in scenario.problems():
         source = provenance.latest(problem.paths)
         raise ScenarioError(source, problem.paths[0], problem.message)
     for warning in scenario.warnings():

@@ -251,6 +251,7 @@ class HelloConfig:
             "hops",
             "Largest hop count to the BS a Hello announces (4-bit field); more = none.",
             ge=1,
+            le=254,
         ),
     ] = 15
     route_timeout_periods: Annotated[
@@ -301,7 +302,7 @@ class RoutingConfig:
         float, Param("1", "Route cost weight of IL_R / (IL_min + alpha IL_R).", ge=0, le=1)
     ] = 0.5
     alpha: Annotated[
-        float, Param("1", "Scaling of IL_R in the denominator of the IL cost term.", ge=0)
+        float, Param("1", "Scaling of IL_R in the denominator of the IL cost term.", gt=0)
     ] = 0.3
     hc_slack: Annotated[
         int, Param("hops", "Only routes with HC_R <= HC_min + hc_slack are considered.", ge=0)

@@ -25,7 +25,11 @@ from uav_agent.config.sections import (
 )
 from uav_agent.config.targets import Position
 
-__all__ = ["MAX_MAP_CELLS", "SCHEME_MOBILITY", "Scenario"]
+__all__ = ["MAX_MAP_CELLS", "MAX_UAVS", "SCHEME_MOBILITY", "Scenario"]
+
+MAX_UAVS = 255
+"""UAVs a scenario can have: each is a MAVLink system id, 1..255 (0 is broadcast), in the
+engine's vehicle models (fw_sim's SYSID_THISMAV) as in a `gcs run`."""
 
 MAX_MAP_CELLS = 1_000_000
 """Cells of the map grid at most (the paper's map has 3600): every UAV holds a pheromone map
@@ -132,6 +136,12 @@ class Scenario:
 
     def _world_problems(self) -> Iterator[Problem]:
         world = self.world
+        if self.swarm.uavs > MAX_UAVS:
+            yield Problem(
+                ("swarm.uavs",),
+                f"at most {MAX_UAVS} UAVs, one MAVLink system id each (1..{MAX_UAVS}), "
+                f"got {self.swarm.uavs}",
+            )
         cells = (world.width_m / world.cell_m) * (world.height_m / world.cell_m)
         if cells > MAX_MAP_CELLS:
             yield Problem(

@@ -102,14 +102,20 @@ class SwarmConfig:
         int,
         Param(
             "1",
-            "Number of UAVs, BS not included (paper: 30 or 50). The engine takes up to 1000; "
-            "`gcs run` up to 255, one MAVLink system id each.",
+            "Number of UAVs, BS not included (paper: 30 or 50); at most 255, as each is a "
+            "MAVLink system id (1..255), in the engine's vehicle models as in `gcs run`.",
             ge=1,
-            le=1000,
         ),
     ] = 30
     speed_mps: Annotated[
-        float, Param("m/s", "Constant airspeed of every UAV (paper: 20 or 40 m/s).", gt=0, le=100)
+        float,
+        Param(
+            "m/s",
+            "Constant airspeed of every UAV (paper: 20 or 40 m/s); ArduPlane's "
+            "AIRSPEED_CRUISE range.",
+            ge=5,
+            le=100,
+        ),
     ] = 20.0
     altitude_m: Annotated[
         float,
@@ -130,12 +136,19 @@ class SwarmConfig:
         Param(
             "deg",
             "Bank limit of a coordinated turn; turn rate = g tan(bank) / v (45 is conservative).",
-            gt=0,
+            ge=1,
             le=80,
         ),
     ] = 60.0
     loiter_radius_m: Annotated[
-        float, Param("m", "Radius of the circle a target UAV or a relay loiters on.", gt=0)
+        float,
+        Param(
+            "m",
+            "Radius of the circle a target UAV or a relay loiters on (at most 32767: "
+            "ArduPilot's WP_LOITER_RAD, which the vehicle takes it as, is 16-bit).",
+            gt=0,
+            le=32767,
+        ),
     ] = 100.0
 
     @property
