@@ -130,3 +130,22 @@ def test_a_grid_carries_its_points_reasons(tmp_path: Path, monkeypatch: pytest.M
         "pipe-2Mbps: seed 2: RuntimeError: boom in seed 2",
     ]
     assert [p["status"] for p in doc["points"]] == ["degraded", "degraded"]
+
+
+def test_ctrl_c_in_simulate_is_partial_with_its_reason_and_exits_130(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def interrupted_at_seed_2(scenario: Any, seed: int, progress: Any = None) -> EngineResult:
+        if seed == 2:
+            raise KeyboardInterrupt  # as SIGINT arrives in the running seed
+        return run_seed(scenario, seed, progress=progress)
+
+    monkeypatch.setattr(gcs.simulate, "run_seed", interrupted_at_seed_2)
+    sets = [a for s in SHORT for a in ("--set", s)]
+    out = tmp_path / "r"
+    argv = ["simulate", str(SMOKE), "--seeds", "3", "--jobs", "1", "--quiet", "--out", str(out)]
+    assert cli.main([*argv, *sets]) == 130
+    doc = json.loads((out / "metrics.json").read_text())
+    assert (doc["status"], doc["partial"]) == ("partial", True)
+    assert [r["code"] for r in doc["reasons"]] == ["interrupted"]
+    assert [s["seed"] for s in doc["seeds"]] == [1]
