@@ -14,6 +14,7 @@ import signal
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import zenoh
 
@@ -26,6 +27,7 @@ from uav_agent.adapters.zenoh_sync import SyncClient
 from uav_agent.config import Scenario, ScenarioError, load_scenario
 from uav_agent.core.io import Record
 from uav_agent.process import AgentProcess
+from uav_agent.security.keys import KeyFileError, RunKey, read_key_file
 
 log = logging.getLogger("uav_agent")
 records_log = logging.getLogger("uav_agent.records")
@@ -43,29 +45,31 @@ other UAVs over an emulated radio (Zenoh, range-gated at the scenario's radio ra
 Hellos, pheromone maps, routing packets, and (with --lockstep) the data bursts of its flow.
 
 Start the Zenoh router (the ground station hosts it) and the autopilot first: the agent
-connects to both and exits 1 if it cannot."""
+connects to both and exits 1 if it cannot. Every mesh frame and run-control message is
+authenticated with the run key (--key-file, mode 0600; docs/security.md): the router
+admits only sessions holding it, and frames without its tag are counted and dropped."""
 
 EPILOG = """\
 example, two planes of fw-sim flown by two agents on one machine (the scenario's map
 origin and its launch box, near the base station, in degrees):
 
+  python -m uav_agent.security new-key run.key      # mode 0600; copy it to each aircraft
+  python -m uav_agent.security router tcp/127.0.0.1:7447 run.key &
   fw-sim --count 2 --origin 40.77,-119.24,1190 --home 40.7727,-119.2044,1190 \\
          --speedup 10 --airborne GUIDED
-  python -c "import time; from uav_agent.adapters.zenoh_mesh import open_router; \\
-             r = open_router('tcp/127.0.0.1:7447'); time.sleep(1e9)"
   uav-agent --sysid 1 --mavlink udpout:127.0.0.1:14550 --zenoh tcp/127.0.0.1:7447 \\
-            --scenario scenarios/smoke.yaml --speedup 10
+            --key-file run.key --scenario scenarios/smoke.yaml --speedup 10
   uav-agent --sysid 2 --mavlink udpout:127.0.0.1:14560 --zenoh tcp/127.0.0.1:7447 \\
-            --scenario scenarios/smoke.yaml --speedup 10
+            --key-file run.key --scenario scenarios/smoke.yaml --speedup 10
 
 --speedup must be fw-sim's: the agent's run clock starts when it starts, at that rate.
 logs: everything goes to stderr through Python logging (--log-level); the agent's records
 (waypoint decisions, routing events) are logged at INFO by the "uav_agent.records" logger,
 one line each: time, node, kind, JSON details.
 
-exit status: 0 done, 1 connection failed (no router, no autopilot, GUIDED refused),
-2 bad arguments or scenario, 130 interrupted (Ctrl-C or SIGTERM: the Zenoh session and the MAVLink
-link are closed first).
+exit status: 0 done, 1 connection failed (no router or the router refused the key, no
+autopilot, GUIDED refused), 2 bad arguments, scenario or key file, 130 interrupted (Ctrl-C
+or SIGTERM: the Zenoh session and the MAVLink link are closed first).
 """
 
 
@@ -77,6 +81,9 @@ class AgentConfig:
     mavlink_url: str
     zenoh_endpoint: str
     scenario: Scenario
+    key: RunKey
+    """The run key (from ``--key-file``): the mesh's and run control's tags, the router's
+    credentials."""
     speedup: float = 1.0
     duration_s: float | None = None
     """Simulated seconds to run; None: the scenario's ``run.duration_s``."""
@@ -123,7 +130,14 @@ def run_agent(config: AgentConfig) -> int:
         silence=LEAN_SILENCE if config.lean_streams else (),
     )
     try:
-        mesh = ZenohMesh(config.sysid, config.zenoh_endpoint, radius, cell_m=max(1000.0, radius))
+        mesh = ZenohMesh(
+            config.sysid,
+            config.zenoh_endpoint,
+            radius,
+            cell_m=max(1000.0, radius),
+            key=config.key,
+            senders=range(s.swarm.uavs + 1),  # the BS is node 0
+        )
     except BaseException:
         link.close()
         raise
@@ -141,7 +155,7 @@ def run_agent(config: AgentConfig) -> int:
     try:
         if lockstep_clock is not None:
             link.connect(config.connect_timeout_s)
-            sync = SyncClient(mesh.session, config.sysid)
+            sync = SyncClient(mesh.session, config.sysid, key=config.key)
             # What was built so far lives as long as the process: keep the collector off
             # it, and collect the young generation less often (a run makes many small,
             # short-lived objects; a 50-agent run shares two cores).
@@ -228,6 +242,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ENDPOINT",
         help=f"the ground station's Zenoh router (default {DEFAULT_ENDPOINT})",
     )
+    p.add_argument(
+        "--key-file",
+        required=True,
+        type=Path,
+        metavar="PATH",
+        help="the run key: 64 hex digits in a file only its owner may read (mode 0600); "
+        "`gcs run` writes one per run, a real aircraft gets it from its operator",
+    )
     p.add_argument("--scenario", required=True, metavar="FILE", help="scenario YAML file")
     p.add_argument(
         "--set",
@@ -307,11 +329,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ScenarioError as err:
         print(f"uav-agent: {err}", file=sys.stderr)
         return EXIT_USAGE
+    try:
+        key = read_key_file(args.key_file)
+    except KeyFileError as err:
+        print(f"uav-agent: {err}", file=sys.stderr)
+        return EXIT_USAGE
     config = AgentConfig(
         sysid=args.sysid,
         mavlink_url=args.mavlink,
         zenoh_endpoint=args.zenoh,
         scenario=scenario,
+        key=key,
         speedup=args.speedup,
         duration_s=args.duration,
         seed=args.seed,

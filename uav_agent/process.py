@@ -320,6 +320,8 @@ class AgentProcess:
             self.counters["frames_out"] += 1
 
     def _final(self, sync: SyncClient, now: float) -> None:
+        if self._holdback.late:
+            self.counters["auth_late"] = self._holdback.late
         final = self.driver.final_report(now)
         final["snapshot"] = (
             self._snapshot if self._snapshot is not None else self.driver.snapshot(now)

@@ -21,6 +21,13 @@ Failures: a UAV drawn to fail (the same draw as the engine's) dies in fw-sim at 
 agent that crashes or stops answering counts as a failure, its vehicle is killed, and the run
 goes on. Ctrl-C (or SIGTERM) ends the run at the current tick: the nodes still send their
 reports and the results are written, marked partial. Every child is stopped on every exit.
+
+Authentication (``docs/security.md``): each run makes a fresh run key, writes it to a
+mode-0600 file in a private directory (mode 0700, removed at the end) and gives the agents
+its path, never the key, on their command line. The router admits only sessions with the
+user and password derived from it; every mesh frame and run-control message carries its
+tag. What the receivers dropped for authentication is ``SitlRun.auth_rejected`` and
+``extra.sitl.auth_rejected`` in metrics.json.
 """
 
 from __future__ import annotations
@@ -30,8 +37,10 @@ import gc
 import json
 import logging
 import math
+import shutil
 import socket
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -61,6 +70,8 @@ from uav_agent.core.io import Record
 from uav_agent.core.params import agent_params_from_scenario
 from uav_agent.core.seeds import node_seeds
 from uav_agent.radio.ledger import PacketLedger
+from uav_agent.security.keys import RunKey, write_key_file, write_zenoh_dictionary
+from uav_agent.security.replay import auth_rejected
 from uav_agent.sitl.holdback import Holdback
 from uav_agent.sitl.node_driver import NodeDriver
 from uav_agent.sitl.protocol import Ack, OracleFrame, Phase, PhaseKind, Report
@@ -102,6 +113,9 @@ class SitlOptions:
     full_telemetry: bool = False
     """Keep every stream of fw-sim's vehicles (ATTITUDE, VFR_HUD...: for a ground station
     watching live); by default the agents turn off what they do not read."""
+    run_key: RunKey | None = None
+    """The run key; None: a fresh one (``secrets``). Given only by tests that play an
+    insider."""
 
 
 @dataclass(slots=True)
@@ -142,6 +156,9 @@ class SitlRun:
     on_progress: Callable[[LiveStatus], None] | None = None
     status: LiveStatus = field(default_factory=LiveStatus)
     counters: dict[str, int] = field(default_factory=dict)
+    auth_rejected: int = 0
+    """Messages the run's receivers (BS, ground station, agents) dropped for a bad or
+    missing tag, an unknown sender or a replay: an outsider's traffic was seen if > 0."""
 
     def run(self) -> EngineResult:
         """Run, write the results folder, stop everything; the result (partial on Ctrl-C)."""
@@ -151,6 +168,7 @@ class SitlRun:
         finally:
             runner.shutdown()
             self.counters = dict(runner.counters)
+            self.auth_rejected = auth_rejected(self.counters)
 
 
 def _free_port() -> int:
@@ -236,6 +254,9 @@ class _Runner:
         self.bs_snapshot: dict[str, Any] | None = None
         self.snap_positions: dict[int, tuple[float, float]] | None = None
         """The vehicles' true positions at the snapshot (the monitor's ground truth)."""
+        self.key = options.run_key if options.run_key is not None else RunKey.generate()
+        self.private: Path | None = None
+        """The run's private directory (mode 0700): the key file, the router's users."""
 
     # --- start ------------------------------------------------------------------------------
 
@@ -248,8 +269,13 @@ class _Runner:
         layout_file = self.sitl_dir / "layout.json"
         atomic_write_text(layout_file, json.dumps(self._layout(), indent=1))
         endpoint = o.zenoh_endpoint or f"tcp/127.0.0.1:{_free_port()}"
-        self.router = open_router(endpoint)
-        self.sync = SyncServer(self.router)
+        self.private = Path(tempfile.mkdtemp(prefix="gcs-run-"))  # mode 0700
+        key_file = self.private / "run.key"
+        write_key_file(key_file, self.key)
+        users = self.private / "zenoh-users"
+        write_zenoh_dictionary(users, self.key)
+        self.router = open_router(endpoint, dictionary_file=users)
+        self.sync = SyncServer(self.router, key=self.key, nodes=range(1, self.n + 1))
         radius = self.params.radio_range_m
         self.bs_mesh = ZenohMesh(
             BS_ID,
@@ -258,6 +284,8 @@ class _Runner:
             cell_m=max(1000.0, radius),
             session=self.router,
             position=self.params.bs_position,
+            key=self.key,
+            senders=range(self.n + 1),
         )
         sysids = list(range(1, self.n + 1))
         self.monitor = BackgroundMonitor(
@@ -330,6 +358,8 @@ class _Runner:
                 f"udpout:127.0.0.1:{port}",
                 "--zenoh",
                 endpoint,
+                "--key-file",
+                str(key_file),
                 "--scenario",
                 str(scenario_file),
                 "--seed",
@@ -765,6 +795,11 @@ class _Runner:
         if self.sync is not None:
             for key, v in self.sync.counters.items():
                 counters[f"sync_{key}"] = counters.get(f"sync_{key}", 0) + v
+        if self.bs_mesh is not None:
+            for key, v in self.bs_mesh.counters.items():
+                counters[f"bs_mesh_{key}"] = counters.get(f"bs_mesh_{key}", 0) + v
+        if self.bs_holdback.late:
+            counters["bs_holdback_auth_late"] = self.bs_holdback.late
         if self.monitor is not None:
             for key, v in self.monitor.counters.items():
                 counters[f"monitor_{key}"] = counters.get(f"monitor_{key}", 0) + v
@@ -805,6 +840,7 @@ class _Runner:
                         if u.failed_at is not None
                     },
                     "reports_missing": missing,
+                    "auth_rejected": auth_rejected(counters),
                 }
             }
             write_run(self.out, self.s, [result], partial, more)
@@ -878,3 +914,6 @@ class _Runner:
             self.router = None
         ready = self.sitl_dir / "fw_sim.ready.json"
         ready.unlink(missing_ok=True)
+        if self.private is not None:
+            shutil.rmtree(self.private, ignore_errors=True)
+            self.private = None

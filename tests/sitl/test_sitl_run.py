@@ -14,9 +14,9 @@ import zenoh
 from pymavlink import mavutil
 
 from gcs.sitl.run import LiveStatus, SitlOptions, SitlRun
-from uav_agent.adapters.mesh_envelope import Envelope
 from uav_agent.adapters.zenoh_mesh import close_session, zenoh_config
 from uav_agent.config import load_scenario
+from uav_agent.security import RunKey
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -127,34 +127,39 @@ def test_an_agent_killed_mid_run_is_a_failure_and_the_others_carry_on(tmp_path: 
     assert _orphans(str(out)) == []
 
 
-def test_malformed_and_out_of_range_mesh_frames_are_counted_and_dropped(tmp_path: Path) -> None:
+def test_malformed_mesh_frames_and_acks_are_counted_and_dropped(tmp_path: Path) -> None:
     out = tmp_path / "run"
     endpoint = _free_endpoint()
+    key = RunKey(bytes(range(32)))
     sent: list[bool] = []
     session: list[zenoh.Session] = []
 
     def progress(st: LiveStatus) -> None:
         if st.t >= 10.0 and not sent:
-            s = zenoh.open(zenoh_config("client", listen=[], connect=[endpoint]))
+            # The router's credentials (derived from the run key) let it in.
+            s = zenoh.open(zenoh_config("client", listen=[], connect=[endpoint], key=key))
             session.append(s)
             s.put("swarm/mesh/node/3", b"\x00garbage")
-            far = Envelope.make(9, 3, (90000.0, 90000.0), st.t, 0, b"\x50\x02\x01\x00\x00")
-            s.put("swarm/mesh/node/3", far.encode())
+            s.put("swarm/mesh/node/3", b"ZM\x02" + bytes(60))
             s.put("swarm/sync/ack/3", b"{not json")
             sent.append(True)
 
     try:
         result = SitlRun(
-            _scenario(30.0), SitlOptions(out_dir=out, seed=1, zenoh_endpoint=endpoint), progress
+            _scenario(30.0),
+            SitlOptions(out_dir=out, seed=1, zenoh_endpoint=endpoint, run_key=key),
+            progress,
         ).run()
     finally:
         for s in session:
             close_session(s)
     assert sent and not result.partial
     counters = _metrics(out)["extra"]["counters"]["1"]
-    assert counters["mesh_envelopes_bad"] >= 1
-    assert counters["mesh_out_of_range"] >= 1
-    assert result.counters.get("sync_acks_bad", 0) >= 1
+    assert counters["mesh_auth_truncated"] >= 1
+    assert counters["mesh_auth_malformed"] >= 1
+    assert result.counters.get("sync_auth_truncated", 0) >= 1
+    assert result.auth_rejected >= 3
+    assert _metrics(out)["extra"]["sitl"]["auth_rejected"] == result.auth_rejected
     assert _orphans(str(out)) == []
 
 

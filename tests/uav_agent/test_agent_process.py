@@ -14,6 +14,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from contextlib import ExitStack
@@ -30,6 +31,8 @@ from uav_agent.adapters.mavlink_link import MavlinkLink
 from uav_agent.adapters.zenoh_mesh import ZenohMesh, close_session, open_router
 from uav_agent.config import load_scenario
 from uav_agent.process import AgentProcess
+from uav_agent.security import RunKey, write_key_file
+from uav_agent.security.keys import write_zenoh_dictionary
 
 REPO = Path(__file__).parents[2]
 SCENARIO = REPO / "scenarios" / "smoke.yaml"
@@ -37,6 +40,22 @@ SPEEDUP = 10.0
 RUN_S = 60.0
 """Simulated seconds the two agents fly."""
 WALL_GUARD_S = 30.0
+KEY = RunKey(bytes(range(32)))
+
+
+def key_file(directory: Path) -> Path:
+    """The test run key in a new mode-0600 file."""
+    path = directory / "run.key"
+    write_key_file(path, KEY)
+    return path
+
+
+def keyed_router(stack: ExitStack, endpoint: str) -> None:
+    """A router on ``endpoint`` admitting only the test key's holders, closed by ``stack``."""
+    private = Path(stack.enter_context(tempfile.TemporaryDirectory()))
+    write_zenoh_dictionary(private / "users", KEY)
+    router = open_router(endpoint, dictionary_file=private / "users")
+    stack.callback(close_session, router)
 
 
 def free_tcp_port() -> int:
@@ -80,8 +99,7 @@ def serve_sim_and_router(
 
     stack.callback(stop_sim)
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    router = open_router(endpoint)
-    stack.callback(close_session, router)
+    keyed_router(stack, endpoint)
     return host, sim_thread, endpoint
 
 
@@ -120,7 +138,7 @@ def test_two_agents_fly_and_hear_each_other_over_zenoh() -> None:
             )
             stack.callback(link.close)
             links.append(link)
-            mesh = ZenohMesh(sysid, endpoint, radius)
+            mesh = ZenohMesh(sysid, endpoint, radius, key=KEY)
             stack.callback(mesh.close)  # closed before the router (LIFO)
             meshes.append(mesh)
             link.connect(10.0 * SPEEDUP)
@@ -182,17 +200,26 @@ def test_cli_help_exits_0() -> None:
 @pytest.mark.timeout(60)
 def test_cli_bad_scenario_exits_2_with_one_line_naming_the_file(tmp_path: Path) -> None:
     missing = tmp_path / "nope.yaml"
-    done = run_cli("--sysid", "1", "--mavlink", "udpout:127.0.0.1:9", "--scenario", str(missing))
+    done = run_cli(
+        "--sysid",
+        "1",
+        "--mavlink",
+        "udpout:127.0.0.1:9",
+        "--scenario",
+        str(missing),
+        "--key-file",
+        str(key_file(tmp_path)),
+    )
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and str(missing) in lines[0]
 
 
 @pytest.mark.timeout(60)
-def test_cli_without_an_autopilot_exits_1_with_one_line() -> None:
+def test_cli_without_an_autopilot_exits_1_with_one_line(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    router = open_router(endpoint)
-    try:
+    with ExitStack() as stack:
+        keyed_router(stack, endpoint)
         done = run_cli(
             "--sysid",
             "1",
@@ -202,13 +229,13 @@ def test_cli_without_an_autopilot_exits_1_with_one_line() -> None:
             endpoint,
             "--scenario",
             str(SCENARIO),
+            "--key-file",
+            str(key_file(tmp_path)),
             "--connect-timeout",
             "1",
             "--log-level",
             "ERROR",
         )
-    finally:
-        close_session(router)
     assert done.returncode == 1
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "timed out" in lines[0]
@@ -240,6 +267,8 @@ def test_cli_ctrl_c_or_sigterm_closes_and_exits_130(tmp_path: Path, signum: int)
                 endpoint,
                 "--scenario",
                 str(SCENARIO),
+                "--key-file",
+                str(key_file(tmp_path)),
                 "--speedup",
                 str(SPEEDUP),
             ],

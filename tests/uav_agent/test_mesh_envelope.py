@@ -11,10 +11,17 @@ from hypothesis import strategies as st
 
 from uav_agent.adapters.mesh_envelope import (
     HEADER_SIZE,
+    MIN_SIZE,
     Envelope,
     EnvelopeError,
+    authentic,
     decode,
 )
+from uav_agent.security import Mac, RunKey
+
+TEST_KEY = RunKey(bytes(range(32)))
+MAC = Mac(TEST_KEY.mac_key)
+OTHER = Mac(RunKey(bytes(32)).mac_key)
 
 DOC = Path(__file__).parents[2] / "docs" / "mesh.md"
 
@@ -28,7 +35,8 @@ UNICAST = Envelope(
     payload=bytes.fromhex("deadbeef"),
 )
 UNICAST_HEX = (
-    "5a4d01 0003 0007 0001e240 fffe7e33 0000000000bc614e 0000002a 0004 deadbeef"
+    "5a4d02 0003 0007 0001e240 fffe7e33 0000000000bc614e 0000002a 0004 deadbeef"
+    " ca8ff33fcd0c766e1903a916aa838915"
 ).replace(" ", "")
 
 BROADCAST = Envelope(
@@ -40,9 +48,10 @@ BROADCAST = Envelope(
     seq=0xFFFFFFFF,
     payload=b"",
 )
-BROADCAST_HEX = ("5a4d01 0102 ffff ffffffce 0003d090 00000000d693a400 ffffffff 0000").replace(
-    " ", ""
-)
+BROADCAST_HEX = (
+    "5a4d02 0102 ffff ffffffce 0003d090 00000000d693a400 ffffffff 0000"
+    " 0575094c371a019e067b1aa1f4f89f75"
+).replace(" ", "")
 
 
 def doc_vectors() -> list[bytes]:
@@ -52,15 +61,33 @@ def doc_vectors() -> list[bytes]:
     return [bytes.fromhex(block.replace(" ", "")) for block in blocks]
 
 
-def test_header_is_29_bytes() -> None:
+def test_header_is_29_bytes_and_the_tag_16() -> None:
     assert HEADER_SIZE == 29
-    assert len(UNICAST.encode()) == 29 + 4
+    assert MIN_SIZE == 45
+    assert len(UNICAST.encode(MAC)) == 29 + 4 + 16
 
 
 @pytest.mark.parametrize(("envelope", "hex_"), [(UNICAST, UNICAST_HEX), (BROADCAST, BROADCAST_HEX)])
 def test_pinned_vectors(envelope: Envelope, hex_: str) -> None:
-    assert envelope.encode().hex() == hex_
+    assert envelope.encode(MAC).hex() == hex_
     assert decode(bytes.fromhex(hex_)) == envelope
+    assert authentic(bytes.fromhex(hex_), MAC)
+    assert not authentic(bytes.fromhex(hex_), OTHER)
+
+
+def test_the_doc_states_the_test_mac_key() -> None:
+    assert TEST_KEY.mac_key.hex() in DOC.read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("index", [0, 3, 23, 29, 33, 48])
+def test_any_flipped_bit_fails_the_tag(index: int) -> None:
+    raw = bytearray.fromhex(UNICAST_HEX)
+    raw[index] ^= 0x01
+    assert not authentic(bytes(raw), MAC)
+
+
+def test_a_short_buffer_is_not_authentic() -> None:
+    assert not authentic(bytes.fromhex(UNICAST_HEX)[:44], MAC)
 
 
 def test_docs_quote_the_pinned_vectors() -> None:
@@ -68,7 +95,7 @@ def test_docs_quote_the_pinned_vectors() -> None:
     assert bytes.fromhex(UNICAST_HEX) in vectors
     assert bytes.fromhex(BROADCAST_HEX) in vectors
     for vector in vectors:
-        assert decode(vector).encode() == vector
+        assert decode(vector).encode(MAC) == vector
 
 
 def test_make_rounds_si_values_to_wire_steps() -> None:
@@ -80,7 +107,7 @@ def test_make_rounds_si_values_to_wire_steps() -> None:
 
 
 def test_decode_accepts_memoryview_and_bytearray() -> None:
-    data = UNICAST.encode()
+    data = UNICAST.encode(MAC)
     assert decode(memoryview(data)) == UNICAST
     assert decode(bytearray(data)) == UNICAST
 
@@ -90,9 +117,9 @@ def test_decode_accepts_memoryview_and_bytearray() -> None:
     [
         (b"", "magic"),
         (b"Z", "magic"),
-        (bytes.fromhex(UNICAST_HEX)[:28], "header"),
+        (bytes.fromhex(UNICAST_HEX)[:44], "header"),
         (b"XM" + bytes.fromhex(UNICAST_HEX)[2:], "magic"),
-        (bytes.fromhex(UNICAST_HEX)[:2] + b"\x02" + bytes.fromhex(UNICAST_HEX)[3:], "version"),
+        (bytes.fromhex(UNICAST_HEX)[:2] + b"\x01" + bytes.fromhex(UNICAST_HEX)[3:], "version"),
         (bytes.fromhex(UNICAST_HEX)[:3] + b"\xff\xff" + bytes.fromhex(UNICAST_HEX)[5:], "sender"),
         (bytes.fromhex(UNICAST_HEX)[:-1], "length"),
         (bytes.fromhex(UNICAST_HEX) + b"\x00", "length"),
@@ -131,7 +158,7 @@ def test_encode_errors_name_the_field(kwargs: dict[str, object], field: str) -> 
     fields.update(kwargs)
     envelope = Envelope(**fields)  # type: ignore[arg-type]
     with pytest.raises(EnvelopeError, match=rf"^Envelope\.{field}: "):
-        envelope.encode()
+        envelope.encode(MAC)
 
 
 @pytest.mark.parametrize(
@@ -172,15 +199,18 @@ def _decode_or_error(data: bytes) -> None:
         assert "\n" not in str(err)
         assert str(err).startswith("Envelope.")
         return
-    assert envelope.encode() == data
+    # Canonical but for the tag, which only the right bytes under the key reproduce.
+    assert envelope.encode(MAC)[:-16] == data[:-16]
+    assert authentic(data, MAC) == (envelope.encode(MAC) == data)
 
 
 @settings(max_examples=500, deadline=None)
 @given(envelopes)
 def test_round_trip(envelope: Envelope) -> None:
-    data = envelope.encode()
-    assert len(data) == HEADER_SIZE + len(envelope.payload)
+    data = envelope.encode(MAC)
+    assert len(data) == MIN_SIZE + len(envelope.payload)
     assert decode(data) == envelope
+    assert authentic(data, MAC)
 
 
 @settings(max_examples=1000, deadline=None)
@@ -194,7 +224,7 @@ def test_random_bytes_raise_only_envelope_error(data: bytes) -> None:
 def test_mutated_envelopes_raise_only_envelope_error(
     envelope: Envelope, data: st.DataObject
 ) -> None:
-    raw = bytearray(envelope.encode())
+    raw = bytearray(envelope.encode(MAC))
     mutation = data.draw(st.sampled_from(["flip", "truncate", "extend"]))
     if mutation == "flip":
         index = data.draw(st.integers(0, len(raw) - 1))

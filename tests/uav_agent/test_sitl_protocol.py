@@ -15,8 +15,8 @@ from uav_agent.sitl.protocol import Ack, OracleFrame, Phase, PhaseKind, Report, 
 
 PINNED_PHASE = bytes.fromhex(
     "5350"  # magic "SP"
-    "01"
-    "01"  # version 1, kind serve
+    "02"
+    "01"  # version 2, kind serve
     "00000007"  # seq 7
     "3ff8000000000000"  # t 1.5
     "0002"
@@ -51,8 +51,8 @@ def test_the_docs_pin_the_same_phase_bytes() -> None:
 
 PINNED_ACK = bytes.fromhex(
     "5341"
-    "01"
-    "17"  # magic "SA", version 1, flags busy | route | control_broadcast | role relay (2 << 3)
+    "02"
+    "17"  # magic "SA", version 2, flags busy | route | control_broadcast | role relay (2 << 3)
     "0004"
     "00000009"
     "0002"  # node 4, seq 9, 2 control frames
@@ -89,7 +89,7 @@ def test_report_round_trip() -> None:
     [
         (b"", "Phase: 0 bytes"),
         (b"XX" + PINNED_PHASE[2:], "Phase.magic"),
-        (PINNED_PHASE[:2] + b"\x02" + PINNED_PHASE[3:], "Phase.version"),
+        (PINNED_PHASE[:2] + b"\x01" + PINNED_PHASE[3:], "Phase.version"),
         (PINNED_PHASE[:3] + b"\x09" + PINNED_PHASE[4:], "Phase.kind"),
         (PINNED_PHASE[:8] + bytes.fromhex("7ff8000000000000") + PINNED_PHASE[16:], "Phase.t"),
         (PINNED_PHASE[:-1], "Phase: 49 bytes"),
@@ -112,13 +112,13 @@ def test_bad_acks_and_reports_name_the_field() -> None:
     with pytest.raises(SyncError, match=r"^Ack: 33 bytes, the counts say 34"):
         Ack.decode(PINNED_ACK[:-1])
     with pytest.raises(SyncError, match=r"^Report\.records\[0\]"):
-        Report.decode(b'{"v":1,"id":1,"records":[[1,2]]}')
+        Report.decode(b'{"v":2,"id":1,"records":[[1,2]]}')
 
 
 PINNED_ORACLE = bytes.fromhex(
     "534f"  # magic "SO"
-    "01"
-    "00"  # version 1, reserved
+    "02"
+    "00"  # version 2, reserved
     "0000000c"  # for STEP phase 12
     "0002"  # two UAVs
     "0001"
@@ -142,7 +142,7 @@ def test_oracle_frame_round_trip_and_pinned_bytes() -> None:
     [
         (PINNED_ORACLE[:9], "OracleFrame: 9 bytes"),
         (b"SX" + PINNED_ORACLE[2:], "OracleFrame.magic"),
-        (PINNED_ORACLE[:2] + b"\x02" + PINNED_ORACLE[3:], "OracleFrame.version"),
+        (PINNED_ORACLE[:2] + b"\x01" + PINNED_ORACLE[3:], "OracleFrame.version"),
         (PINNED_ORACLE[:3] + b"\x01" + PINNED_ORACLE[4:], "OracleFrame.reserved"),
         (PINNED_ORACLE[:-1], "OracleFrame: 45 bytes"),
         (PINNED_ORACLE[:28] + b"\x00\x01" + PINNED_ORACLE[30:], "OracleFrame.node: 1 listed"),

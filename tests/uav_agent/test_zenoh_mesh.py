@@ -1,9 +1,9 @@
 """The Zenoh mesh adapter over real Zenoh sessions on loopback.
 
-Each test opens an in-process router on a free 127.0.0.1 port and a few node sessions that
-connect to it. Zenoh delivers asynchronously (a new subscription takes a moment to reach
-the router), so senders repeat a frame until it is heard, within a deadline; nothing
-asserts on speed. Fixtures close every mesh and the router, on failures too.
+Each test opens an in-process router on a free 127.0.0.1 port (admitting only the test run
+key's holders) and a few node sessions that connect to it. Zenoh delivers asynchronously (a
+new subscription takes a moment to reach the router), so senders repeat a frame until it is
+heard, within a deadline; nothing asserts on speed. Fixtures close every mesh and the router, on failures too.
 """
 
 from __future__ import annotations
@@ -31,6 +31,11 @@ from uav_agent.adapters.zenoh_mesh import (
 )
 from uav_agent.core.io import Frame
 from uav_agent.mobility.grid import Vec2
+from uav_agent.security import Mac, RunKey
+from uav_agent.security.keys import write_zenoh_dictionary
+
+KEY = RunKey(bytes(range(32)))
+MAC = Mac(KEY.mac_key)
 
 pytestmark = pytest.mark.timeout(30)
 
@@ -53,9 +58,11 @@ class Router:
 
 
 @pytest.fixture
-def router() -> Iterator[Router]:
+def router(tmp_path: Path) -> Iterator[Router]:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    session = open_router(endpoint)
+    users = tmp_path / "users"
+    write_zenoh_dictionary(users, KEY)
+    session = open_router(endpoint, dictionary_file=users)
     try:
         yield Router(endpoint, session)
     finally:
@@ -88,7 +95,7 @@ def make_node(router: Router) -> Iterator[NodeFactory]:
     made: list[Node] = []
 
     def make(node_id: int, position: Vec2, mode: str = "client") -> Node:
-        mesh = ZenohMesh(node_id, router.endpoint, RADIUS, position=position, mode=mode)
+        mesh = ZenohMesh(node_id, router.endpoint, RADIUS, position=position, mode=mode, key=KEY)
         node = Node(mesh, position, [])
         made.append(node)
         return node
@@ -178,7 +185,7 @@ def test_unicast_reaches_only_its_destination(make_node: NodeFactory) -> None:
 
 def test_unicast_for_another_node_is_dropped(router: Router, make_node: NodeFactory) -> None:
     c = make_node(3, (200.0, 200.0))
-    stray = Envelope.make(1, 2, (100.0, 100.0), 1.0, 0, b"for-b").encode()
+    stray = Envelope.make(1, 2, (100.0, 100.0), 1.0, 0, b"for-b").encode(MAC)
     repeat_until(
         lambda: c.mesh.counters["not_for_me"] > 0,
         lambda: router.session.put("swarm/mesh/cell/0/0", stray),
@@ -256,9 +263,13 @@ def test_malformed_envelopes_are_counted_and_dropped(
 
     def publish_garbage() -> None:
         router.session.put("swarm/mesh/cell/0/0", b"not an envelope")
-        router.session.put("swarm/mesh/node/2", b"ZM\x01")
+        router.session.put("swarm/mesh/node/2", b"ZM\x01" + bytes(60))
 
-    repeat_until(lambda: b.mesh.counters["envelopes_bad"] >= 2, publish_garbage, poll_all(b))
+    repeat_until(
+        lambda: b.mesh.counters["auth_truncated"] >= 1 and b.mesh.counters["auth_malformed"] >= 1,
+        publish_garbage,
+        poll_all(b),
+    )
     assert b.heard == []
     # The mesh still works afterwards.
     repeat_until(lambda: b"ok" in b.payloads(), lambda: a.send(b"ok"), poll_all(b))
@@ -266,11 +277,11 @@ def test_malformed_envelopes_are_counted_and_dropped(
 
 def test_own_frames_are_not_returned(router: Router) -> None:
     # Two meshes on one session: a session delivers its own publications locally.
-    shared = zenoh.open(zenoh_config("client", listen=[], connect=[router.endpoint]))
+    shared = zenoh.open(zenoh_config("client", listen=[], connect=[router.endpoint], key=KEY))
     try:
         with (
-            ZenohMesh(1, None, RADIUS, session=shared, position=(0.0, 0.0)) as a,
-            ZenohMesh(2, None, RADIUS, session=shared, position=(10.0, 0.0)) as b,
+            ZenohMesh(1, None, RADIUS, session=shared, position=(0.0, 0.0), key=KEY) as a,
+            ZenohMesh(2, None, RADIUS, session=shared, position=(10.0, 0.0), key=KEY) as b,
         ):
             heard: list[tuple[int, bytes]] = []
 
@@ -314,7 +325,12 @@ def test_peer_mode_works_through_the_router(make_node: NodeFactory) -> None:
     ],
 )
 def test_bad_arguments_are_refused_before_connecting(kwargs: dict[str, object], match: str) -> None:
-    args: dict[str, object] = {"node_id": 1, "endpoint": "tcp/127.0.0.1:9", "radius_m": 500.0}
+    args: dict[str, object] = {
+        "node_id": 1,
+        "endpoint": "tcp/127.0.0.1:9",
+        "radius_m": 500.0,
+        "key": KEY,
+    }
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         ZenohMesh(**args)  # type: ignore[arg-type]
@@ -322,11 +338,11 @@ def test_bad_arguments_are_refused_before_connecting(kwargs: dict[str, object], 
 
 def test_no_router_fails_fast() -> None:
     with pytest.raises(zenoh.ZError):
-        ZenohMesh(1, f"tcp/127.0.0.1:{free_port()}", RADIUS)
+        ZenohMesh(1, f"tcp/127.0.0.1:{free_port()}", RADIUS, key=KEY)
 
 
 def test_close_is_idempotent_and_final(router: Router) -> None:
-    with ZenohMesh(1, router.endpoint, RADIUS, position=(0.0, 0.0)) as mesh:
+    with ZenohMesh(1, router.endpoint, RADIUS, position=(0.0, 0.0), key=KEY) as mesh:
         assert len(mesh.subscribed_cells) == 9
         session = mesh.session
     assert mesh.closed and session.is_closed()
@@ -342,17 +358,23 @@ def test_a_process_using_the_mesh_exits() -> None:
     """Router, two nodes, one frame, close: the interpreter then exits on its own."""
     script = textwrap.dedent(
         f"""
-        import socket, sys, time
+        import pathlib, socket, sys, tempfile, time
         from uav_agent.adapters.zenoh_mesh import ZenohMesh, close_session, open_router
         from uav_agent.core.io import Frame
+        from uav_agent.security import RunKey
+        from uav_agent.security.keys import write_zenoh_dictionary
+
+        key = RunKey(bytes(32))
+        users = pathlib.Path(tempfile.mkdtemp()) / "users"
+        write_zenoh_dictionary(users, key)
 
         with socket.socket() as sock:
             sock.bind(("127.0.0.1", 0))
             endpoint = f"tcp/127.0.0.1:{{sock.getsockname()[1]}}"
-        router = open_router(endpoint)
+        router = open_router(endpoint, dictionary_file=users)
         try:
-            with ZenohMesh(1, endpoint, 500.0, position=(0.0, 0.0)) as a, ZenohMesh(
-                2, endpoint, 500.0, position=(1.0, 0.0)
+            with ZenohMesh(1, endpoint, 500.0, position=(0.0, 0.0), key=key) as a, ZenohMesh(
+                2, endpoint, 500.0, position=(1.0, 0.0), key=key
             ) as b:
                 deadline = time.monotonic() + {DEADLINE_S}
                 heard = []

@@ -2,28 +2,34 @@
 
 Agent processes emulate the radio over Zenoh (``zenoh_mesh.py``): each mesh packet (the
 opaque bytes of a :class:`uav_agent.core.io.Frame`) is wrapped in this envelope, which says
-who sent it, to whom, from where and when. The receiver's range gate reads the sender's
-position from it. The layout (big-endian, 29-byte header, then the payload) is documented
-with a pinned vector in ``docs/mesh.md``:
+who sent it, to whom, from where and when, and a tag that proves it came from a holder of
+the run key (``docs/security.md``). The receiver's range gate reads the sender's position
+from it. The layout (version 2: big-endian, 29-byte header, the payload, a 16-byte tag) is
+documented with pinned vectors in ``docs/mesh.md``:
 
 ======  ====  ==============  ====================================================
 Offset  Size  Field           Encoding
 ======  ====  ==============  ====================================================
 0       2     magic           ``5A 4D`` (``"ZM"``)
-2       1     version         currently 1
+2       1     version         2 (1 had no tag and is refused)
 3       2     sender          u16 node id, 0..0xFFFE
 5       2     dest            u16 node id, ``0xFFFF`` = broadcast
 7       4     east            i32, sender position east, centimetres
 11      4     north           i32, sender position north, centimetres
 15      8     send time       u64, run clock, microseconds
-23      4     seq             u32, the sender's frame counter
-27      2     payload length  u16, must match the bytes that follow exactly
+23      4     seq             u32, the sender's frame counter (the replay counter)
+27      2     payload length  u16, the payload's bytes (the tag follows them)
 29      n     payload         the mesh packet, opaque here
+29+n    16    tag             HMAC-SHA256 under the run's MAC key over bytes 0..29+n,
+                              truncated to 16 bytes
 ======  ====  ==============  ====================================================
 
+The tag covers the sender's id and its frame counter (both in the header), so a receiver's
+replay window per sender (:class:`uav_agent.security.ReplayWindow`) refuses a copy.
 Decoding bad bytes raises :class:`EnvelopeError` (a ``ValueError``) with a one-line message
-naming the field, and nothing else. Encoding a value that does not fit its field raises the
-same error. A byte string that decodes re-encodes to exactly the same bytes.
+naming the field, and nothing else; :func:`decode` checks the layout only and
+:func:`authentic` the tag. Encoding a value that does not fit its field raises the same
+error. A byte string that decodes re-encodes (with the same key) to exactly the same bytes.
 """
 
 from __future__ import annotations
@@ -33,15 +39,18 @@ import struct
 from dataclasses import dataclass
 
 from uav_agent.mobility.grid import Vec2
+from uav_agent.security.mac import TAG_SIZE, Mac
 
 MAGIC = b"ZM"
-VERSION = 1
+VERSION = 2
 BROADCAST = 0xFFFF
 """The dest id of a broadcast on the wire (``Envelope.dest`` is None then)."""
 
 _HEADER = struct.Struct(">2sBHHiiQIH")
 HEADER_SIZE = _HEADER.size
 """Bytes before the payload (29)."""
+MIN_SIZE = HEADER_SIZE + TAG_SIZE
+"""The shortest envelope: no payload (45 bytes)."""
 MAX_PAYLOAD = 0xFFFF
 
 _I32_MIN = -(2**31)
@@ -117,8 +126,9 @@ class Envelope:
     def send_time_s(self) -> float:
         return self.send_time_us / 1e6
 
-    def encode(self) -> bytes:
-        """The envelope's bytes; :class:`EnvelopeError` if a field does not fit."""
+    def encode(self, mac: Mac) -> bytes:
+        """The envelope's bytes, tagged under ``mac``; :class:`EnvelopeError` if a field
+        does not fit."""
         _check_range("sender", self.sender, 0, BROADCAST - 1)
         if self.dest is not None:
             _check_range("dest", self.dest, 0, BROADCAST - 1)
@@ -138,15 +148,26 @@ class Envelope:
             self.seq,
             len(self.payload),
         )
-        return header + bytes(self.payload)
+        body = header + bytes(self.payload)
+        return body + mac.tag(body)
+
+
+def authentic(data: bytes, mac: Mac) -> bool:
+    """Whether the tag at the end of ``data`` is ``mac``'s over everything before it."""
+    return len(data) >= MIN_SIZE and mac.verify(data[-TAG_SIZE:], data[:-TAG_SIZE])
 
 
 def decode(data: bytes | bytearray | memoryview) -> Envelope:
-    """The envelope in ``data``; :class:`EnvelopeError` naming the field if it is not one."""
+    """The envelope in ``data``; :class:`EnvelopeError` naming the field if it is not one.
+
+    The layout only: whether the tag is right is :func:`authentic`'s to say.
+    """
     buf = bytes(data)
-    if len(buf) < HEADER_SIZE:
+    if len(buf) < MIN_SIZE:
         field = "magic" if len(buf) < 2 else "header"
-        raise _error(field, f"truncated ({len(buf)} bytes, the header is {HEADER_SIZE})")
+        raise _error(
+            field, f"truncated ({len(buf)} bytes, header and tag are {HEADER_SIZE} + {TAG_SIZE})"
+        )
     magic, version, sender, dest, east, north, send_us, seq, length = _HEADER.unpack_from(buf)
     if magic != MAGIC:
         raise _error("magic", f"expected {MAGIC.hex()}, got {magic.hex()}")
@@ -154,9 +175,9 @@ def decode(data: bytes | bytearray | memoryview) -> Envelope:
         raise _error("version", f"{version} not supported (this is version {VERSION})")
     if sender == BROADCAST:
         raise _error("sender", "0xFFFF is the broadcast id, not a sender")
-    body = len(buf) - HEADER_SIZE
+    body = len(buf) - MIN_SIZE
     if length != body:
-        raise _error("length", f"says {length} payload bytes, {body} follow")
+        raise _error("length", f"says {length} payload bytes, {body} follow before the tag")
     return Envelope(
         sender=int(sender),
         dest=None if dest == BROADCAST else int(dest),
@@ -164,5 +185,5 @@ def decode(data: bytes | bytearray | memoryview) -> Envelope:
         north_cm=int(north),
         send_time_us=int(send_us),
         seq=int(seq),
-        payload=buf[HEADER_SIZE:],
+        payload=buf[HEADER_SIZE:-TAG_SIZE],
     )

@@ -5,7 +5,12 @@ published on the key of the sender's cell, ``{prefix}/cell/{ix}/{iy}`` (cells of
 1 km by default); a node subscribes to the 3 x 3 cells around its own, so every sender
 within ``radius_m <= cell_m`` is heard wherever the cell borders fall. A unicast is published
 on ``{prefix}/node/{dest}``; every node subscribes to its own node key. The receiver keeps a
-frame only if the sender's position in the envelope lies within ``radius_m`` of its own.
+frame only if its tag verifies under the run key, its sender is one of the run's nodes, its
+frame counter is fresh in the sender's replay window, and the sender's position in the
+envelope lies within ``radius_m`` of its own. What fails is counted (``auth_<reason>``,
+:mod:`uav_agent.security.replay`) and dropped. The session itself presents the Zenoh
+user and password derived from the run key: the router admits no other
+(``docs/security.md``).
 
 Threading: every subscriber has a FIFO channel handler, so Zenoh's threads only enqueue
 samples; :meth:`ZenohMesh.poll` drains them on the caller's thread, the one that runs the
@@ -21,8 +26,10 @@ from __future__ import annotations
 import json
 import logging
 import math
+import tempfile
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Collection
+from pathlib import Path
 from types import TracebackType
 from typing import Any, Self, TypeAlias
 
@@ -30,12 +37,17 @@ import zenoh
 
 from uav_agent.adapters.mesh_envelope import (
     BROADCAST,
+    MIN_SIZE,
     Envelope,
     EnvelopeError,
+    authentic,
     decode,
 )
 from uav_agent.core.io import Frame
 from uav_agent.mobility.grid import Vec2
+from uav_agent.security.keys import ZENOH_USER, RunKey, write_zenoh_dictionary
+from uav_agent.security.mac import Mac
+from uav_agent.security.replay import Rejections, ReplayWindow
 
 log = logging.getLogger(__name__)
 
@@ -55,26 +67,58 @@ _BLOCK = zenoh.CongestionControl.BLOCK
 """A radio frame is never dropped by Zenoh for congestion (its default for puts): losses are
 the range gate's and the MAC's to decide, and a lockstep run must not depend on load."""
 _U32_MOD = 2**32
+REPLAY_WINDOW = 1024
+"""Frame counters per sender a receiver remembers: a frame may arrive this far out of
+order (over another subscription) and still be taken once."""
 
 
-def zenoh_config(mode: str, *, listen: list[str], connect: list[str]) -> zenoh.Config:
-    """A Zenoh configuration with exactly these endpoints and multicast scouting off."""
+def zenoh_config(
+    mode: str, *, listen: list[str], connect: list[str], key: RunKey | None = None
+) -> zenoh.Config:
+    """A Zenoh configuration with exactly these endpoints and multicast scouting off; with
+    ``key``, the run's Zenoh user and password (``transport.auth.usrpwd``)."""
     config = zenoh.Config()
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("listen/endpoints", json.dumps(listen))
     config.insert_json5("connect/endpoints", json.dumps(connect))
     config.insert_json5("scouting/multicast/enabled", "false")
+    if key is not None:
+        config.insert_json5("transport/auth/usrpwd/user", json.dumps(ZENOH_USER))
+        config.insert_json5("transport/auth/usrpwd/password", json.dumps(key.zenoh_password))
     return config
 
 
-def open_router(listen: str = DEFAULT_ENDPOINT) -> zenoh.Session:
+def open_router(
+    listen: str = DEFAULT_ENDPOINT, *, dictionary_file: Path | None = None
+) -> zenoh.Session:
     """A Zenoh router session listening on ``listen`` only (the ground station hosts it).
 
-    The caller owns the session and closes it (:func:`close_session`), after the meshes
-    that use it.
+    With ``dictionary_file`` (``user:password`` lines, mode 0600:
+    :func:`uav_agent.security.keys.write_zenoh_dictionary`) the router refuses every
+    session that does not present one of its users' passwords. The caller owns the session
+    and closes it (:func:`close_session`), after the meshes that use it.
     """
     log.info("zenoh router listening on %s", listen)
-    return zenoh.open(zenoh_config("router", listen=[listen], connect=[]))
+    config = zenoh_config("router", listen=[listen], connect=[])
+    if dictionary_file is not None:
+        config.insert_json5(
+            "transport/auth/usrpwd/dictionary_file", json.dumps(str(dictionary_file))
+        )
+    return zenoh.open(config)
+
+
+def _open_keyed(mode: str, listen: list[str], endpoint: str, key: RunKey) -> zenoh.Session:
+    """A session presenting the run's Zenoh credentials. A peer also accepts links from
+    other peers, which then authenticate to it: it needs the run's user dictionary too,
+    in a private file that Zenoh reads when the session opens."""
+    config = zenoh_config(mode, listen=listen, connect=[endpoint], key=key)
+    if mode != "peer":
+        return zenoh.open(config)
+    with tempfile.TemporaryDirectory(prefix="zenoh-peer-") as private:
+        users = Path(private) / "users"
+        write_zenoh_dictionary(users, key)
+        config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(users)))
+        return zenoh.open(config)
 
 
 def _release(release: Callable[[], object]) -> None:
@@ -122,7 +166,9 @@ class ZenohMesh:
     is ``"client"`` (everything goes through the router, nothing listens) or ``"peer"``
     (also listens on a loopback port and may link to other local peers directly).
     ``position``, if given, subscribes to the cells around it at once; otherwise the first
-    :meth:`update_position` or :meth:`poll` does.
+    :meth:`update_position` or :meth:`poll` does. ``key`` is the run key: it tags what is
+    sent, checks what is heard and opens the session with the run's Zenoh credentials.
+    ``senders``, if given, are the only node ids taken in (the run's nodes).
     """
 
     def __init__(
@@ -137,6 +183,8 @@ class ZenohMesh:
         mode: str = "client",
         capacity: int = DEFAULT_CAPACITY,
         position: Vec2 | None = None,
+        key: RunKey,
+        senders: Collection[int] | None = None,
     ) -> None:
         if not 0 <= node_id < BROADCAST:
             raise ValueError(f"node id {node_id} outside 0..{BROADCAST - 1}")
@@ -161,6 +209,10 @@ class ZenohMesh:
         self.prefix = prefix
         self.capacity = capacity
         self.counters: Counter[str] = Counter()
+        self._mac = Mac(key.mac_key)
+        self._senders = None if senders is None else frozenset(senders)
+        self._windows: dict[int, ReplayWindow] = {}
+        self._rejections = Rejections(self.counters, log, f"node {node_id} mesh")
         self._seq = 0
         self._stash: list[Envelope] = []
         self._closed = False
@@ -174,7 +226,7 @@ class ZenohMesh:
             assert endpoint is not None
             listen = [_PEER_LISTEN] if mode == "peer" else []
             log.info("node %d: zenoh %s session to %s", node_id, mode, endpoint)
-            session = zenoh.open(zenoh_config(mode, listen=listen, connect=[endpoint]))
+            session = _open_keyed(mode, listen, endpoint, key)
         self._session: zenoh.Session = session
         try:
             self._node_sub = self._subscribe(self.node_key(node_id))
@@ -240,7 +292,7 @@ class ZenohMesh:
         """
         self._check_open()
         envelope = Envelope.make(self.node_id, frame.dest, position, now, self._seq, frame.data)
-        data = envelope.encode()
+        data = envelope.encode(self._mac)
         self._seq = (self._seq + 1) % _U32_MOD
         if frame.dest is None:
             self._cell_publisher(cell_of(position, self.cell_m)).put(data)
@@ -309,17 +361,34 @@ class ZenohMesh:
         return out
 
     def _accept(self, sample: zenoh.Sample) -> Envelope | None:
+        data = sample.payload.to_bytes()
         try:
-            envelope = decode(sample.payload.to_bytes())
+            envelope = decode(data)
         except EnvelopeError as err:
-            self.counters["envelopes_bad"] += 1
-            log.debug("node %d: malformed envelope on %s: %s", self.node_id, sample.key_expr, err)
+            reason = "truncated" if len(data) < MIN_SIZE else "malformed"
+            self._rejections.reject(reason, f"on {sample.key_expr}: {err}")
             return None
-        if envelope.sender == self.node_id:
+        sender = envelope.sender
+        # Cheap refusals first: neither needs the tag (dropping a forgery is no loss).
+        if sender == self.node_id:
             self.counters["own"] += 1
             return None
         if envelope.dest is not None and envelope.dest != self.node_id:
             self.counters["not_for_me"] += 1
+            return None
+        if self._senders is not None and sender not in self._senders:
+            self._rejections.reject("unknown_sender", f"node {sender} on {sample.key_expr}")
+            return None
+        if not authentic(data, self._mac):
+            self._rejections.reject("bad_mac", f"'node {sender}' on {sample.key_expr}")
+            return None
+        window = self._windows.get(sender)
+        if window is None:
+            window = self._windows[sender] = ReplayWindow(REPLAY_WINDOW)
+        if not window.accept(envelope.seq):
+            self._rejections.reject(
+                "replay", f"node {sender} frame {envelope.seq} (highest {window.highest})"
+            )
             return None
         return envelope
 

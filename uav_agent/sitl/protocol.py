@@ -4,7 +4,9 @@ acknowledgements and their monitor reports, over Zenoh.
 These are not radio frames (those are mesh packets in envelopes, range-gated): they travel
 outside the range gate, between each node and the ground station, like the wired back channel
 of a test range. The phase commands and acknowledgements are binary (one per node and
-phase); the monitor reports are JSON objects (version ``v`` = 1). The layouts are in
+phase); the monitor reports are JSON objects (version ``v`` = 2). Every message travels
+sealed (:func:`seal`): its body, then the sender's id, the sender's message counter and a
+16-byte HMAC-SHA256 tag under the run key over all of them. The layouts are in
 ``docs/sitl.md``. Keys, under the run's prefix ``P`` (default ``swarm``):
 
 ``P/sync/phase``
@@ -22,7 +24,8 @@ phase); the monitor reports are JSON objects (version ``v`` = 1). The layouts ar
     counters and control bytes; the ground station computes the metrics from these.
 
 Decoding bad bytes raises :class:`SyncError` (a ``ValueError``) with one line naming the key
-and field; the receiver counts and drops it.
+and field; the receiver counts and drops it. A seal that does not verify raises its subclass
+:class:`SyncAuthError`, whose ``reason`` says why (``truncated``, ``bad_mac``).
 """
 
 from __future__ import annotations
@@ -35,13 +38,55 @@ from enum import StrEnum
 from typing import Any
 
 from uav_agent.core.agent import Role
+from uav_agent.security.mac import TAG_SIZE, Mac
 
-VERSION = 1
+VERSION = 2
+"""Of every run-control layout (1 had no seal; it is refused)."""
 DEFAULT_PREFIX = "swarm"
+GROUND_STATION = 0
+"""The sender id in the seal of the ground station's messages (the BS's node id)."""
 
 
 class SyncError(ValueError):
     """A run-control message that does not decode."""
+
+
+class SyncAuthError(SyncError):
+    """A seal that does not verify: ``reason`` is ``truncated`` or ``bad_mac``."""
+
+    def __init__(self, reason: str, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
+_SEAL = struct.Struct(">HQ")
+SEAL_SIZE = _SEAL.size + TAG_SIZE
+"""Bytes a seal adds after the body: u16 sender, u64 counter, the 16-byte tag (26)."""
+_U64_MAX = 2**64 - 1
+
+
+def seal(body: bytes, sender: int, counter: int, mac: Mac) -> bytes:
+    """``body``, then ``sender`` (u16) and ``counter`` (u64), then the tag over all three."""
+    if not 0 <= sender <= 0xFFFF:
+        raise SyncError(f"seal.sender: {sender} outside 0..65535")
+    if not 0 <= counter <= _U64_MAX:
+        raise SyncError(f"seal.counter: {counter} outside 0..2**64-1")
+    head = body + _SEAL.pack(sender, counter)
+    return head + mac.tag(head)
+
+
+def unseal(data: bytes, mac: Mac) -> tuple[bytes, int, int]:
+    """``(body, sender, counter)`` of a sealed message whose tag verifies under ``mac``;
+    :class:`SyncAuthError` otherwise. The body is not decoded here."""
+    if len(data) < SEAL_SIZE:
+        raise SyncAuthError(
+            "truncated", f"seal: {len(data)} bytes, shorter than the {SEAL_SIZE}-byte seal"
+        )
+    head, tag = data[:-TAG_SIZE], data[-TAG_SIZE:]
+    if not mac.verify(tag, head):
+        raise SyncAuthError("bad_mac", "seal.tag: does not verify under the run key")
+    sender, counter = _SEAL.unpack_from(head, len(head) - _SEAL.size)
+    return head[: -_SEAL.size], int(sender), int(counter)
 
 
 class PhaseKind(StrEnum):
@@ -116,7 +161,7 @@ class Phase:
 
         off size field      encoding
           0    2 magic      "SP"
-          2    1 version    1
+          2    1 version    2
           3    1 kind       0 data, 1 serve, 2 step, 3 deliver, 4 end
           4    4 seq        u32
           8    8 t          f64, seconds
@@ -202,7 +247,7 @@ class Ack:
 
         off size field      encoding
           0    2 magic      "SA"
-          2    1 version    1
+          2    1 version    2
           3    1 flags      1 busy, 2 route, 4 control_broadcast,
                             bits 3-4 role: 0 search, 1 target, 2 relay, 3 home
           4    2 node       u16
@@ -386,7 +431,7 @@ class OracleFrame:
 
         off size field      encoding
           0    2 magic      "SO"
-          2    1 version    1
+          2    1 version    2
           3    1 reserved   0
           4    4 seq        u32, the STEP phase it is for
           8    2 n          u16, then n x 18 bytes, by node id:
