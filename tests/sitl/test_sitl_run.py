@@ -144,12 +144,13 @@ def test_malformed_mesh_frames_and_acks_are_counted_and_dropped(tmp_path: Path) 
             s.put("swarm/sync/ack/3", b"{not json")
             sent.append(True)
 
+    run = SitlRun(
+        _scenario(30.0),
+        SitlOptions(out_dir=out, seed=1, zenoh_endpoint=endpoint, run_key=key),
+        progress,
+    )
     try:
-        result = SitlRun(
-            _scenario(30.0),
-            SitlOptions(out_dir=out, seed=1, zenoh_endpoint=endpoint, run_key=key),
-            progress,
-        ).run()
+        result = run.run()
     finally:
         for s in session:
             close_session(s)
@@ -158,8 +159,8 @@ def test_malformed_mesh_frames_and_acks_are_counted_and_dropped(tmp_path: Path) 
     assert counters["mesh_auth_truncated"] >= 1
     assert counters["mesh_auth_malformed"] >= 1
     assert result.counters.get("sync_auth_truncated", 0) >= 1
-    assert result.auth_rejected >= 3
-    assert _metrics(out)["extra"]["sitl"]["auth_rejected"] == result.auth_rejected
+    assert run.auth_rejected >= 3
+    assert _metrics(out)["extra"]["sitl"]["auth_rejected"] == run.auth_rejected
     assert _orphans(str(out)) == []
 
 

@@ -3,7 +3,8 @@
 Each test opens an in-process router on a free 127.0.0.1 port (admitting only the test run
 key's holders) and a few node sessions that connect to it. Zenoh delivers asynchronously (a
 new subscription takes a moment to reach the router), so senders repeat a frame until it is
-heard, within a deadline; nothing asserts on speed. Fixtures close every mesh and the router, on failures too.
+heard, within a deadline; nothing asserts on speed. Fixtures close every mesh and the
+router, on failures too.
 """
 
 from __future__ import annotations
@@ -391,3 +392,45 @@ def test_a_process_using_the_mesh_exits() -> None:
         [sys.executable, "-c", script], cwd=REPO, timeout=25, capture_output=True, text=True
     )
     assert result.returncode == 0, result.stderr
+
+
+# --- authentication --------------------------------------------------------------------------
+
+
+def test_forged_unknown_and_replayed_frames_are_counted_and_dropped(router: Router) -> None:
+    wrong = Mac(RunKey(bytes(32)).mac_key)
+    with (
+        ZenohMesh(1, router.endpoint, RADIUS, position=(100.0, 100.0), key=KEY) as a,
+        ZenohMesh(
+            2, router.endpoint, RADIUS, position=(200.0, 100.0), key=KEY, senders={0, 1, 2}
+        ) as b,
+    ):
+        heard: list[tuple[int, bytes]] = []
+        repeat_until(
+            lambda: (1, b"real") in heard,
+            lambda: a.send(1.0, (100.0, 100.0), Frame(b"real")),
+            lambda: heard.extend(b.poll(1.0, (200.0, 100.0))),
+        )
+        genuine = Envelope.make(1, None, (100.0, 100.0), 1.0, 0, b"real").encode(MAC)
+        forged = Envelope.make(1, None, (100.0, 100.0), 2.0, 2**31, b"forged").encode(wrong)
+        stranger = Envelope.make(77, None, (100.0, 100.0), 2.0, 0, b"hello").encode(MAC)
+
+        def inject() -> None:
+            for data in (genuine, forged, stranger):
+                router.session.put("swarm/mesh/cell/0/0", data)
+
+        c = b.counters
+        repeat_until(
+            lambda: min(c["auth_replay"], c["auth_bad_mac"], c["auth_unknown_sender"]) > 0,
+            inject,
+            lambda: heard.extend(b.poll(1.0, (200.0, 100.0))),
+        )
+        assert {payload for _, payload in heard} == {b"real"}
+        # The forged frame's huge counter did not move the window: real frames still pass.
+        before = len(heard)
+        repeat_until(
+            lambda: len(heard) > before,
+            lambda: a.send(1.5, (100.0, 100.0), Frame(b"later")),
+            lambda: heard.extend(b.poll(1.5, (200.0, 100.0))),
+        )
+        assert heard[-1] == (1, b"later")
