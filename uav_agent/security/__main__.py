@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 import tempfile
 import time
@@ -54,6 +55,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         dictionary = Path(private) / "users"
         write_zenoh_dictionary(dictionary, key)
         session = open_router(args.endpoint, dictionary_file=dictionary)
+        signal.signal(signal.SIGTERM, _interrupt)  # stopped like Ctrl-C: close, clean up
         try:
             while True:
                 time.sleep(3600)
@@ -61,6 +63,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         finally:
             close_session(session)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 if __name__ == "__main__":
