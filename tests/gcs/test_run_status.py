@@ -24,8 +24,8 @@ from gcs.results.status import (
     status_of,
 )
 from gcs.simulate import simulate
-from gcs.sitl.run import auth_rejected
 from uav_agent.config import load_scenario
+from uav_agent.security.replay import auth_rejected
 
 SMOKE = Path(__file__).resolve().parents[2] / "scenarios" / "smoke.yaml"
 SHORT = ["run.duration_s=4", "run.metrics_start_s=0", "run.metrics_end_s=4", "swarm.uavs=4"]
@@ -61,7 +61,7 @@ def test_an_exit_names_its_status_or_signal() -> None:
 
 def test_authentication_rejections_are_summed_from_every_counter_named_so() -> None:
     assert auth_rejected({"phases": 7, "bursts_in": 3}) == 0
-    counters = {"auth_rejected": 2, "sync_auth_rejected": 3, "mesh_auth_rejected": 1, "x": 9}
+    counters = {"auth_bad_mac": 2, "sync_auth_replay": 3, "mesh_auth_unknown_sender": 1, "x": 9}
     assert auth_rejected(counters) == 6
 
 
