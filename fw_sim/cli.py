@@ -440,6 +440,7 @@ def serve(
         if control is not None:
             control.close()
         host.close()
+        log.info("%s", sim.input_summary())
     return 0
 
 

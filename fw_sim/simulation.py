@@ -10,7 +10,9 @@ or each where ``SimConfig.vehicles`` puts it (``fw-sim --layout``, see ``fw_sim.
 
 from __future__ import annotations
 
+import logging
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,9 +22,12 @@ from fw_sim.autopilot.vehicle import SimVehicle
 from fw_sim.geo import GeoFrame
 from fw_sim.mavlink.endpoint import VehicleEndpoint
 from fw_sim.mavlink.flavour import ARDUPILOT, Flavour
+from fw_sim.mavlink.guard import BadInputLog
 from fw_sim.mavlink.telemetry import DUE_EPSILON
 from fw_sim.model.fleet import Fleet
 from fw_sim.model.params import AirframeParams, BatteryParams
+
+log = logging.getLogger(__name__)
 
 
 def whole_steps(t: float, dt: float) -> int:
@@ -137,6 +142,8 @@ class Simulation:
             headings = [config.heading_deg] * config.count
         self.vehicles: list[SimVehicle] = []
         self.endpoints: list[VehicleEndpoint] = []
+        # One log for the process: a flood that reaches every vehicle is one line per kind.
+        self.bad_input = BadInputLog()
         for i in range(config.count):
             sysid = config.first_sysid + i
             v = SimVehicle(
@@ -163,6 +170,7 @@ class Simulation:
                     flavour=config.flavour,
                     signing_key=config.signing_key,
                     unix_time_at_start=unix_time_at_start,
+                    bad_input=self.bad_input,
                 )
             )
 
@@ -178,7 +186,13 @@ class Simulation:
             fleet.step()
             now = fleet.time
             for v in vehicles:
-                v.update(now)
+                try:
+                    v.update(now)
+                except Exception as exc:  # one vehicle's bug must not stop the others
+                    self.bad_input.report(
+                        "navigator error", f"vehicle {v.sysid}: {type(exc).__name__}: {exc}"
+                    )
+                    log.debug("navigator error on vehicle %d", v.sysid, exc_info=True)
         now = fleet.time
         for ep in self.endpoints:
             deadline = ep.get_timer()
@@ -193,6 +207,34 @@ class Simulation:
             if d is not None and d < best:
                 best = d
         return best
+
+    def input_counters(self) -> Counter[str]:
+        """Every endpoint's counters summed (bad frames, denied commands, pack errors, ...)."""
+        total: Counter[str] = Counter()
+        for ep in self.endpoints:
+            total.update(ep.counters)
+            total["mission_malformed"] += ep.mission.stats.malformed
+        return total
+
+    def input_summary(self) -> str:
+        """One line for the log at exit: what arrived and what was refused or dropped."""
+        c = self.input_counters()
+        keys = (
+            "messages_in",
+            "bad_frames",
+            "bad_signature",
+            "commands_denied",
+            "guided_items_rejected",
+            "rejected_params",
+            "unknown_params",
+            "mission_malformed",
+            "handler_errors",
+            "build_errors",
+            "pack_errors",
+            "parsers_evicted",
+        )
+        counts = ", ".join(f"{k} {c[k]}" for k in keys)
+        return f"MAVLink input: {counts}; {self.bad_input.summary()}"
 
     def endpoint_for(self, sysid: int) -> VehicleEndpoint:
         return self.endpoints[sysid - self.config.first_sysid]

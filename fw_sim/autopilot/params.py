@@ -6,6 +6,7 @@ value takes effect at once. Order is fixed (insertion order) so that ``param_ind
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from enum import IntEnum
@@ -32,8 +33,8 @@ class ParamSpec:
 
     def coerce(self, value: float) -> float:
         """The value as the vehicle would store it, or ValueError when out of range."""
-        if value != value:  # NaN
-            raise ValueError(f"{self.name}: NaN is not a value")
+        if not math.isfinite(value):
+            raise ValueError(f"{self.name}: {value} is not a value")
         if self.ptype != ParamType.REAL32:
             value = float(round(value))
         if not self.minimum <= value <= self.maximum:

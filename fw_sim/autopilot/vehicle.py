@@ -88,6 +88,10 @@ class SimVehicle:
         self.dead = False
         self.guided_target: Target | None = None
         self._mission_current = 1 if item0_is_home else 0
+        # ArduPlane holds the last item as current once a mission ends (AP_Mission::complete
+        # leaves _nav_cmd alone); this flag says it ended, so MISSION_CURRENT reads COMPLETE.
+        self.mission_complete = False
+        self._last_nav_seq = -1
         self._nav = _NavState()
         self._jump_counts: dict[int, int] = {}
         self._prev_wp: tuple[float, float] = home
@@ -147,9 +151,10 @@ class SimVehicle:
 
     def home_item(self) -> MissionItem:
         lat, lon = self.frame.to_global_e7(self.home.east, self.home.north)
+        # ArduPilot sends home in MAV_FRAME_GLOBAL (absolute altitude), degE7 in x and y.
         return MissionItem(
             seq=0,
-            frame=FRAME_GLOBAL_INT,
+            frame=FRAME_GLOBAL,
             command=Cmd.NAV_WAYPOINT,
             x=lat,
             y=lon,
@@ -171,6 +176,7 @@ class SimVehicle:
         if self.item0_is_home and seq == 0:
             seq = 1 if len(items) > 1 else 0
         self._jump_counts.clear()
+        self.mission_complete = False
         self._set_current(seq)
         if self.mode == PlaneMode.AUTO and self.flying:
             self._prev_wp = self.position
@@ -181,6 +187,8 @@ class SimVehicle:
         if mission_type not in (MissionType.MISSION, MissionType.ALL):
             return
         self._jump_counts.clear()
+        self.mission_complete = False
+        self._last_nav_seq = -1
         self._set_current(1 if self.item0_is_home else 0)
         if self.mode == PlaneMode.AUTO and self.flying:
             self._prev_wp = self.position
@@ -262,6 +270,20 @@ class SimVehicle:
         self.fleet.alt_target[self.i] = target.alt
         self.fleet.set_loiter(self.i, (target.east, target.north), r, cw)
         return True
+
+    def takeoff(self, alt: float | None, now: float) -> bool:
+        """TAKEOFF mode climbing to ``alt`` metres above home (None: cruise altitude)."""
+        if self.dead or not self.armed or not self.set_mode(PlaneMode.TAKEOFF, now):
+            return False
+        self.fleet.alt_target[self.i] = self.fleet.airframe.cruise_altitude if alt is None else alt
+        return True
+
+    def change_altitude(self, alt: float) -> None:
+        """A new altitude (metres above home) for the current target, in any mode."""
+        self.fleet.alt_target[self.i] = alt
+        if self.guided_target is not None:
+            t = self.guided_target
+            self.guided_target = Target(t.east, t.north, alt)
 
     def change_speed(self, speed: float) -> bool:
         af = self.fleet.airframe
@@ -364,7 +386,14 @@ class SimVehicle:
         items = self.mission_items()
         for _ in range(max(4 * len(items), 16)):
             seq = self._mission_current
-            if seq >= len(items) or (self.item0_is_home and seq == 0 and len(items) <= 1):
+            if self.mission_complete or seq >= len(items):
+                if items:
+                    # Hold the last item flown (or the last one there is) as current.
+                    last = self._last_nav_seq if 0 <= self._last_nav_seq < len(items) else None
+                    self._mission_current = len(items) - 1 if last is None else last
+                self._mission_complete(now)
+                return
+            if self.item0_is_home and seq == 0 and len(items) <= 1:
                 self._mission_complete(now)
                 return
             if self.item0_is_home and seq == 0:
@@ -398,6 +427,7 @@ class SimVehicle:
         self._mission_complete(now)
 
     def _start_nav(self, item: MissionItem, now: float) -> None:
+        self._last_nav_seq = self._mission_current
         i = self.i
         fleet = self.fleet
         cmd = item.command
@@ -459,6 +489,7 @@ class SimVehicle:
         self._start_item(now)
 
     def _mission_complete(self, now: float) -> None:
+        self.mission_complete = True
         # ArduPlane: "Mission complete, changing mode to RTL".
         self.events.append(
             ev.StatusText(ev.Severity.INFO, "Mission complete, changing mode to RTL")

@@ -6,13 +6,17 @@ and ``get_timer()`` says when to call again. ``peer`` is any hashable the adapte
 address); ``None`` as a destination means "every known peer". Nothing here touches a socket or a
 clock, so the same endpoint runs under a UDP adapter, a lockstep driver or a unit test.
 
-Bytes that are not MAVLink, or whose CRC or signature fails, are counted and dropped.
+Bytes that are not MAVLink, or whose CRC or signature fails, are counted and dropped. Every
+field a handler uses is range-checked first (``fw_sim.mavlink.guard``) and refused with
+ArduPilot's answer; a message that cannot be built or packed is dropped and counted. Nothing a
+peer sends raises out of ``receive_datagram``, ``handle_timer`` or ``datagrams_to_send``; each
+kind of bad input is logged in one rate-limited line (``BadInputLog``), never a traceback.
 """
 
 from __future__ import annotations
 
 import logging
-from collections import Counter
+from collections import Counter, OrderedDict
 from collections.abc import Hashable
 from typing import Any
 
@@ -22,9 +26,15 @@ from fw_sim.autopilot import events as ev
 from fw_sim.autopilot.vehicle import SimVehicle
 from fw_sim.mavlink import telemetry
 from fw_sim.mavlink.codec import SIGNING_EPOCH_UNIX, new_mavlink
-from fw_sim.mavlink.commands import CommandIn, handle_command
+from fw_sim.mavlink.commands import POSITION_FRAMES, CommandIn, handle_command
 from fw_sim.mavlink.flavour import ARDUPILOT, Flavour
-from fw_sim.mavlink.mission_protocol import MissionFlavour, MissionProtocol
+from fw_sim.mavlink.guard import (
+    BadInputLog,
+    degrees_to_e7,
+    valid_alt,
+    valid_lat_lon_e7,
+)
+from fw_sim.mavlink.mission_protocol import MissionFlavour, MissionProtocol, MissionResult
 
 log = logging.getLogger(__name__)
 M = mavlink2
@@ -39,6 +49,11 @@ CAPABILITY_FLIGHT_INFORMATION: int = getattr(
 
 MAX_DATAGRAM = 1200  # bytes; several messages share one UDP datagram up to this size
 MAX_PEERS = 16
+# Parsers, one per source address, kept least recently used first: a sender spraying garbage
+# from many ports (which never becomes a peer) costs at most this many parsers.
+MAX_PARSERS = 64
+MAX_STREAM_HZ = 1000.0  # as SET_MESSAGE_INTERVAL's 1 ms floor
+INT64_MAX = 2**63 - 1
 HEARTBEAT_INTERVAL = 1.0
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
 FIRMWARE_VERSION = (4 << 24) | (5 << 16) | (7 << 8) | 255  # "4.5.7-official", as ArduPlane
@@ -58,6 +73,7 @@ class VehicleEndpoint:
         unix_time_at_start: float = 0.0,
         stream_rates: dict[int, float] | None = None,
         start: float = 0.0,
+        bad_input: BadInputLog | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.flavour = flavour
@@ -69,7 +85,7 @@ class VehicleEndpoint:
             int((unix_time_at_start - SIGNING_EPOCH_UNIX) * 1e5) if unix_time_at_start else 0
         )
         vehicle.unix_time_at_boot = unix_time_at_start
-        self._parsers: dict[Hashable, Any] = {}
+        self._parsers: OrderedDict[Hashable, Any] = OrderedDict()
         self.peers: dict[Hashable, float] = {}
         self.static_peers: set[Hashable] = set()
         self.schedule = telemetry.StreamSchedule(stream_rates, start)
@@ -83,6 +99,8 @@ class VehicleEndpoint:
             COMPID,
         )
         self.counters: Counter[str] = Counter()
+        # Shared by the endpoints of a process, so one kind of bad input is one log line.
+        self.bad_input = bad_input if bad_input is not None else BadInputLog()
         self.kill_after_flush: str | None = None
         self._silent = False
 
@@ -119,15 +137,12 @@ class VehicleEndpoint:
     def receive_datagram(self, data: bytes, peer: Hashable, now: float) -> None:
         if self.silent:
             return
-        parser = self._parsers.get(peer)
-        if parser is None:
-            parser = new_mavlink(self.sysid, COMPID, self._key)
-            self._parsers[peer] = parser
+        parser = self._parser(peer)
         try:
             msgs = parser.parse_buffer(data) or []
-        except Exception:  # pymavlink may still raise on pathological input
-            log.debug("parser error from %s", peer, exc_info=True)
+        except Exception as exc:  # pymavlink may still raise on pathological input
             self.counters["bad_frames"] += 1
+            self._bad("unparsable datagram", f"{type(exc).__name__} from {peer}")
             self._parsers.pop(peer, None)
             return
         for msg in msgs:
@@ -140,9 +155,27 @@ class VehicleEndpoint:
             self.counters["messages_in"] += 1
             try:
                 self._dispatch(msg, kind, peer, now)
-            except Exception:  # a handler bug must not stop the vehicle
-                log.exception("error handling %s from %s", kind, peer)
+            except Exception as exc:  # a handler bug must not stop the vehicle
                 self.counters["handler_errors"] += 1
+                self._bad(f"{kind} handler error", f"{type(exc).__name__}: {exc}")
+                log.debug("error handling %s from %s", kind, peer, exc_info=True)
+
+    def _parser(self, peer: Hashable) -> Any:
+        parser = self._parsers.get(peer)
+        if parser is not None:
+            self._parsers.move_to_end(peer)
+            return parser
+        parser = new_mavlink(self.sysid, COMPID, self._key)
+        self._parsers[peer] = parser
+        if len(self._parsers) > MAX_PARSERS:
+            self._parsers.popitem(last=False)
+            self.counters["parsers_evicted"] += 1
+        return parser
+
+    def _bad(self, kind: str, detail: str) -> None:
+        """Count one bad input of ``kind`` and let the shared log decide whether to say so."""
+        self.counters["bad_input"] += 1
+        self.bad_input.report(kind, f"vehicle {self.sysid}: {detail}")
 
     def _for_us(self, msg: Any) -> bool:
         target = getattr(msg, "target_system", 0)
@@ -161,9 +194,22 @@ class VehicleEndpoint:
                 )
                 if self.flavour.ack_set_mode:
                     result = M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED
-                    self._reply(
-                        M.MAVLink_command_ack_message(M.MAVLINK_MSG_ID_SET_MODE, result), peer
+                    # Addressed to the requester, as ArduPilot's COMMAND_ACK always is.
+                    ack = M.MAVLink_command_ack_message(
+                        M.MAVLINK_MSG_ID_SET_MODE,
+                        result,
+                        0,
+                        0,
+                        msg.get_srcSystem(),
+                        msg.get_srcComponent(),
                     )
+                    self._reply(ack, peer)
+        elif kind == "TIMESYNC":
+            # ArduPilot's handle_timesync: a request (tc1 = 0) is answered with our time since
+            # boot in nanoseconds and the requester's ts1; a reply (tc1 != 0) needs nothing.
+            if msg.tc1 == 0:
+                tc1 = min(max(int(now * 1e9), 1), INT64_MAX)
+                self._reply(M.MAVLink_timesync_message(tc1, msg.ts1), peer)
         elif kind == "PARAM_REQUEST_LIST":
             if self._for_us(msg):
                 for name in self.vehicle.params:
@@ -176,7 +222,7 @@ class VehicleEndpoint:
                 self._param_set(msg, peer)
         elif kind == "REQUEST_DATA_STREAM":
             if self._for_us(msg):
-                hz = float(msg.req_message_rate) if msg.start_stop else 0.0
+                hz = min(float(msg.req_message_rate), MAX_STREAM_HZ) if msg.start_stop else 0.0
                 self.schedule.set_group_rate(msg.req_stream_id, hz, now)
         elif (
             kind in ("MISSION_ITEM_INT", "MISSION_ITEM")
@@ -218,6 +264,10 @@ class VehicleEndpoint:
         mark = len(self._out)
         result = handle_command(self, c, now)
         self.counters["commands"] += 1
+        if result == M.MAV_RESULT_DENIED:
+            self.counters["commands_denied"] += 1
+            shown = ", ".join(f"{p:g}" for p in params)
+            self._bad(f"{kind_name(is_int)} {msg.command} denied", f"params ({shown})")
         # The ack goes ahead of whatever the command asked for, as ArduPilot sends them.
         ack = M.MAVLink_command_ack_message(
             msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
@@ -226,21 +276,52 @@ class VehicleEndpoint:
 
     def _guided_item(self, msg: Any, is_int: bool, peer: Hashable, now: float) -> None:
         v = self.vehicle
-        x, y = (msg.x, msg.y) if is_int else (round(msg.x * 1e7), round(msg.y * 1e7))
-        target = v.place(x, y, float(msg.z), msg.frame)
-        if msg.current == 3:
+        result, target = self._guided_target(msg, is_int)
+        if target is None:
+            self.counters["guided_items_rejected"] += 1
+            self._bad(
+                f"{msg.get_type()} current={msg.current} rejected",
+                f"{result.name} (frame {msg.frame}, x {msg.x}, y {msg.y}, z {msg.z})",
+            )
+            ok = False
+        elif msg.current == 3:
             # ArduPlane: current=3 changes only the altitude of the guided target.
-            v.fleet.alt_target[v.i] = target.alt
+            v.change_altitude(target.alt)
             ok = True
         else:
             ok = v.guided_goto(target, now)
-        result = M.MAV_MISSION_ACCEPTED if ok else M.MAV_MISSION_ERROR
+        if target is not None:
+            result = MissionResult.ACCEPTED if ok else MissionResult.ERROR
         self._reply(
             M.MAVLink_mission_ack_message(
-                msg.get_srcSystem(), msg.get_srcComponent(), result, msg.mission_type
+                msg.get_srcSystem(),
+                msg.get_srcComponent(),
+                int(result),
+                getattr(msg, "mission_type", 0) or 0,
             ),
             peer,
         )
+
+    def _guided_target(self, msg: Any, is_int: bool) -> tuple[MissionResult, Any]:
+        """The place a guided MISSION_ITEM(_INT) names, or the MAV_MISSION_RESULT AP_Mission's
+        conversion gives it (UNSUPPORTED_FRAME, INVALID_PARAM5_X / 6_Y / 7) and None."""
+        if msg.frame not in POSITION_FRAMES:
+            return MissionResult.UNSUPPORTED_FRAME, None
+        if is_int:
+            lat: int | None = msg.x
+            lon: int | None = msg.y
+        else:
+            lat, lon = degrees_to_e7(msg.x), degrees_to_e7(msg.y)
+        if lat is None or not valid_lat_lon_e7(lat, 0):
+            return MissionResult.INVALID_PARAM5_X, None
+        if lon is None or not valid_lat_lon_e7(0, lon):
+            return MissionResult.INVALID_PARAM6_Y, None
+        if not valid_alt(msg.z):
+            return MissionResult.INVALID_PARAM7, None
+        target = self.vehicle.place(lat, lon, float(msg.z), msg.frame)
+        if not valid_alt(target.alt):
+            return MissionResult.INVALID_PARAM7, None
+        return MissionResult.ACCEPTED, target
 
     # --- parameters -------------------------------------------------------------------------
 
@@ -253,31 +334,29 @@ class VehicleEndpoint:
 
     def _param_read(self, msg: Any, peer: Hashable) -> None:
         table = self.vehicle.params
-        name: str | None
-        if msg.param_index >= 0:
-            name = table.name_at(msg.param_index)
-        else:
-            raw = msg.param_id
-            name = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
-            name = name.rstrip("\x00")
+        name: str | None = (
+            table.name_at(msg.param_index) if msg.param_index >= 0 else _param_name(msg.param_id)
+        )
         if name is None or name not in table:
             self.counters["unknown_params"] += 1
+            self._bad("PARAM_REQUEST_READ unknown", f"{name!r} / index {msg.param_index}")
             return
         self._reply(self._param_value(name), peer)
 
     def _param_set(self, msg: Any, peer: Hashable) -> None:
         table = self.vehicle.params
-        raw = msg.param_id
-        name = (raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)).rstrip(
-            "\x00"
-        )
+        name = _param_name(msg.param_id)
         if name not in table:
+            # ArduPilot ignores a set of a parameter it does not have.
             self.counters["unknown_params"] += 1
+            self._bad("PARAM_SET unknown", repr(name))
             return
+        value = float(msg.param_value)
         try:
-            table.set(name, float(msg.param_value))
+            table.set(name, value)
         except ValueError as exc:
             self.counters["rejected_params"] += 1
+            self._bad("PARAM_SET rejected", str(exc))
             self._reply(
                 M.MAVLink_statustext_message(
                     M.MAV_SEVERITY_WARNING, str(exc)[:50].encode("ascii", "replace")
@@ -293,6 +372,16 @@ class VehicleEndpoint:
         return self.build_by_id(telemetry.ID[name], now)
 
     def build_by_id(self, msg_id: int, now: float) -> Any | None:
+        """The message ``msg_id`` as of ``now``; None if there is no builder for it or the
+        builder failed (counted, logged once per decade: the vehicle goes on)."""
+        try:
+            return self._build(msg_id, now)
+        except Exception as exc:
+            self.counters["build_errors"] += 1
+            self._bad(f"cannot build message {msg_id}", f"{type(exc).__name__}: {exc}")
+            return None
+
+    def _build(self, msg_id: int, now: float) -> Any | None:
         if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
             return telemetry.build_heartbeat(self.vehicle, now, self.flavour.autopilot)
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
@@ -404,7 +493,12 @@ class VehicleEndpoint:
             ts = self._signing_base + int(now * 1e5)
             mav.signing.timestamp = max(mav.signing.timestamp, ts)
         for msg, dest in self._out:
-            data = msg.pack(mav)
+            try:
+                data = msg.pack(mav)
+            except Exception as exc:  # struct.error, OverflowError: a field out of its type
+                self.counters["pack_errors"] += 1
+                self._bad(f"cannot pack {msg.get_type()}", f"{type(exc).__name__}: {exc}")
+                continue
             mav.seq = (mav.seq + 1) % 256
             self.counters["messages_out"] += 1
             for p in peers if dest is None else [dest]:
@@ -423,3 +517,13 @@ class VehicleEndpoint:
             self.vehicle.kill(self.kill_after_flush)
             self.kill_after_flush = None
         return out
+
+
+def kind_name(is_int: bool) -> str:
+    return "COMMAND_INT" if is_int else "COMMAND_LONG"
+
+
+def _param_name(raw: Any) -> str:
+    """A param_id as the C string ArduPilot reads: up to the first NUL."""
+    text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
+    return text.split("\x00", 1)[0]

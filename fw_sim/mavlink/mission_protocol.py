@@ -46,6 +46,7 @@ from typing import Any, ClassVar, Final, Protocol, TypeAlias, runtime_checkable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from fw_sim.autopilot.mission import ACCEPTED_COMMANDS, Cmd, MissionItem, MissionStore, MissionType
+from fw_sim.mavlink.guard import valid_alt
 
 log = logging.getLogger(__name__)
 
@@ -574,17 +575,54 @@ def _item_from_msg(
 
 
 def validate_item(item: MissionItem, mission_type: MissionType) -> MissionResult:
-    """MAV_MISSION_RESULT for one uploaded item: command first, then frame, then position, the
-    order ArduPilot's AP_Mission checks them in."""
+    """MAV_MISSION_RESULT for one uploaded item: command first, then frame, then position, then
+    the parameters the navigator reads, the order ArduPilot's AP_Mission checks them in.
+
+    A position is checked in every frame (AP_Mission checks the latitude and longitude of any
+    command stored as a Location); the altitude as AP_Mission does (NaN or |z| >= 83 km is
+    INVALID_PARAM7), except for fence vertices, whose z is unused. Parameters no code here reads
+    (a waypoint's yaw, which QGroundControl sends as NaN) are stored as given."""
     if item.command not in ACCEPTED_COMMANDS.get(mission_type, frozenset()):
         return MissionResult.UNSUPPORTED
     if item.frame not in SUPPORTED_FRAMES:
         return MissionResult.UNSUPPORTED_FRAME
-    if item.command in POSITIONAL_COMMANDS and item.frame in GLOBAL_FRAMES:
+    if item.command in POSITIONAL_COMMANDS:
         if not -LAT_LIMIT_E7 <= item.x <= LAT_LIMIT_E7:
             return MissionResult.INVALID_PARAM5_X
         if not -LON_LIMIT_E7 <= item.y <= LON_LIMIT_E7:
             return MissionResult.INVALID_PARAM6_Y
+        if mission_type is not MissionType.FENCE and not valid_alt(item.z):
+            return MissionResult.INVALID_PARAM7
+    if mission_type is MissionType.MISSION:
+        return _check_params(item)
+    return MissionResult.ACCEPTED
+
+
+# Per command, the parameters the navigator reads: (index 1-4, lowest, highest). A value that is
+# not finite or outside the range is INVALID_PARAMn. The ranges are what ArduPilot stores them in.
+_PARAM_RANGES: Final[dict[int, tuple[tuple[int, float, float], ...]]] = {
+    Cmd.NAV_WAYPOINT: ((2, -1e6, 1e6),),  # acceptance radius, m
+    Cmd.NAV_LOITER_UNLIM: ((3, -65535.0, 65535.0),),  # radius, m; negative: counter-clockwise
+    Cmd.NAV_LOITER_TIME: ((1, 0.0, 65535.0), (3, -65535.0, 65535.0)),  # seconds, radius
+    Cmd.NAV_LOITER_TURNS: ((1, 0.0, 65535.0), (3, -65535.0, 65535.0)),  # turns, radius
+    Cmd.DO_JUMP: ((1, 0.0, 65535.0), (2, -32768.0, 32767.0)),  # target seq, repeats
+    Cmd.DO_CHANGE_SPEED: ((2, -1e6, 1e6),),  # speed, m/s (<= 0: no change)
+    Cmd.DO_SET_HOME: ((1, -1e6, 1e6),),  # 1: here
+}
+_PARAM_ERRORS: Final = {
+    1: MissionResult.INVALID_PARAM1,
+    2: MissionResult.INVALID_PARAM2,
+    3: MissionResult.INVALID_PARAM3,
+    4: MissionResult.INVALID_PARAM4,
+}
+
+
+def _check_params(item: MissionItem) -> MissionResult:
+    values = (item.param1, item.param2, item.param3, item.param4)
+    for index, low, high in _PARAM_RANGES.get(item.command, ()):
+        value = values[index - 1]
+        if not (math.isfinite(value) and low <= value <= high):
+            return _PARAM_ERRORS[index]
     return MissionResult.ACCEPTED
 
 

@@ -30,6 +30,7 @@ ID = {
     "BATTERY_STATUS": M.MAVLINK_MSG_ID_BATTERY_STATUS,
     "HOME_POSITION": M.MAVLINK_MSG_ID_HOME_POSITION,
     "AUTOPILOT_VERSION": M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+    "EXTENDED_SYS_STATE": M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
 }
 
 # Default rates in Hz when nobody asked for anything (HEARTBEAT is separate: always 1 Hz).
@@ -44,6 +45,7 @@ DEFAULT_RATES: dict[int, float] = {
     ID["NAV_CONTROLLER_OUTPUT"]: 1.0,
     ID["BATTERY_STATUS"]: 1.0,
     ID["HOME_POSITION"]: 0.1,
+    ID["EXTENDED_SYS_STATE"]: 1.0,
 }
 
 # ArduPilot's stream groups (GCS_Mavlink.cpp's STREAM_* lists), restricted to what we send.
@@ -53,6 +55,7 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
         ID["MISSION_CURRENT"],
         ID["GPS_RAW_INT"],
         ID["NAV_CONTROLLER_OUTPUT"],
+        ID["EXTENDED_SYS_STATE"],
     ),
     M.MAV_DATA_STREAM_POSITION: (ID["GLOBAL_POSITION_INT"],),
     M.MAV_DATA_STREAM_EXTRA1: (ID["ATTITUDE"],),
@@ -81,25 +84,37 @@ def _usec(now: float) -> int:
     return int(now * 1e6 + 1e-3)
 
 
+SENSORS: int = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | M.MAV_SYS_STATUS_SENSOR_GPS
+    | M.MAV_SYS_STATUS_SENSOR_BATTERY
+    | M.MAV_SYS_STATUS_AHRS
+)
+
+
 def build_sys_status(v: SimVehicle, now: float) -> Any:
-    present = (
-        M.MAV_SYS_STATUS_SENSOR_3D_GYRO
-        | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-        | M.MAV_SYS_STATUS_SENSOR_GPS
-        | M.MAV_SYS_STATUS_SENSOR_BATTERY
-        | M.MAV_SYS_STATUS_AHRS
-    )
+    # As GCS::update_sensor_status_flags: the fence is healthy unless breached (fences are
+    # stored, never enforced, so never breached; MAVProxy says "fence breach" at connect when
+    # the health bit is missing), and the pre-arm check is present, enabled (ARMING_CHECK is
+    # on by default) and healthy when armed or when the checks pass (MAVSDK's is_armable),
+    # which for a live simulated vehicle they always do.
+    present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
+    enabled = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
+    health = SENSORS | M.MAV_SYS_STATUS_GEOFENCE
+    if not v.dead:
+        health |= M.MAV_SYS_STATUS_PREARM_CHECK
     fleet = v.fleet
     i = v.i
     voltage, current = battery_electrics(v)
     return M.MAVLink_sys_status_message(
         present,
-        present,
-        present,
+        enabled,
+        health,
         100,
-        int(voltage * 1000),
-        int(current * 100),
-        round(fleet.battery[i]),
+        _clamp(int(voltage * 1000), 0, 0xFFFF),
+        _clamp(int(current * 100), -1, 0x7FFF),
+        _clamp(round(fleet.battery[i]), -1, 100),
         0,
         0,
         0,
@@ -107,6 +122,12 @@ def build_sys_status(v: SimVehicle, now: float) -> Any:
         0,
         0,
     )
+
+
+def _clamp(value: int, low: int, high: int) -> int:
+    """A value inside its wire field: a parameter may legitimately ask for more (a 10^6 mAh
+    BATT_CAPACITY makes the current overflow int16 centiamps)."""
+    return low if value < low else high if value > high else value
 
 
 def battery_electrics(v: SimVehicle) -> tuple[float, float]:
@@ -121,19 +142,19 @@ def battery_electrics(v: SimVehicle) -> tuple[float, float]:
 
 def build_battery_status(v: SimVehicle, now: float) -> Any:
     voltage, current = battery_electrics(v)
-    cells = [int(voltage * 1000)] + [65535] * 9
+    cells = [_clamp(int(voltage * 1000), 0, 0xFFFE)] + [65535] * 9
     pct = float(v.fleet.battery[v.i])
-    consumed = int(v.params["BATT_CAPACITY"] * (100.0 - pct) / 100.0)
+    consumed = _clamp(int(v.params["BATT_CAPACITY"] * (100.0 - pct) / 100.0), -1, 2**31 - 1)
     return M.MAVLink_battery_status_message(
         0,
         M.MAV_BATTERY_FUNCTION_ALL,
         M.MAV_BATTERY_TYPE_LIPO,
         32767,
         cells,
-        int(current * 100),
+        _clamp(int(current * 100), -1, 0x7FFF),
         consumed,
         -1,
-        round(pct),
+        _clamp(round(pct), -1, 100),
     )
 
 
@@ -233,7 +254,7 @@ def build_mission_current(v: SimVehicle, now: float) -> Any:
         state = M.MISSION_STATE_NO_MISSION
     elif v.mode == PlaneMode.AUTO:
         state = M.MISSION_STATE_ACTIVE
-    elif v.current_seq() >= len(items):
+    elif v.mission_complete or v.current_seq() >= len(items):
         state = M.MISSION_STATE_COMPLETE
     else:
         state = M.MISSION_STATE_NOT_STARTED if v.current_seq() <= 1 else M.MISSION_STATE_PAUSED
@@ -242,8 +263,15 @@ def build_mission_current(v: SimVehicle, now: float) -> Any:
     if total <= 0:
         total = 0xFFFF
     return M.MAVLink_mission_current_message(
-        v.current_seq(), total, state, 1 if v.mode == PlaneMode.AUTO else 0
+        _clamp(v.current_seq(), 0, 0xFFFF), total, state, 1 if v.mode == PlaneMode.AUTO else 0
     )
+
+
+def build_extended_sys_state(v: SimVehicle, now: float) -> Any:
+    # GCS_MAVLINK_Plane: no quadplane, so the VTOL state is undefined; landed is IN_AIR while
+    # flying, else ON_GROUND.
+    landed = M.MAV_LANDED_STATE_IN_AIR if v.flying else M.MAV_LANDED_STATE_ON_GROUND
+    return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, landed)
 
 
 def build_home_position(v: SimVehicle, now: float) -> Any:
@@ -301,6 +329,7 @@ BUILDERS: dict[int, Builder] = {
     ID["NAV_CONTROLLER_OUTPUT"]: build_nav_controller_output,
     ID["BATTERY_STATUS"]: build_battery_status,
     ID["HOME_POSITION"]: build_home_position,
+    ID["EXTENDED_SYS_STATE"]: build_extended_sys_state,
 }
 
 

@@ -91,9 +91,9 @@ def test_serve_runs_for_its_duration_and_answers() -> None:
     )
     try:
         with GcsClient(f"udpout:127.0.0.1:{port + 10}") as gcs:
-            hb = gcs.connect(timeout=10.0)
+            hb = gcs.connect(timeout=60.0)  # a loaded machine may start Python slowly
             assert gcs.target_system == 2 and hb.base_mode & 128  # armed
-        assert proc.wait(timeout=30) == 0
+        assert proc.wait(timeout=120) == 0
     finally:
         proc.kill()
         proc.wait()

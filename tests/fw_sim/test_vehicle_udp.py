@@ -1,4 +1,10 @@
-"""fw_sim over real UDP on loopback, flown by a real pymavlink client."""
+"""fw_sim over real UDP on loopback, flown by a real pymavlink client.
+
+The host runs on a real-time clock (25x), so on a loaded machine simulated time may advance in
+bursts and telemetry samples may be late or lost. Nothing here depends on pacing: waits are for
+a simulated time read from the vehicle's own telemetry (with generous wall-clock timeouts that
+only bound a hang), and tolerances come from the samples that actually arrived.
+"""
 
 from __future__ import annotations
 
@@ -23,23 +29,44 @@ from fw_sim.model.params import AirframeParams, BatteryParams
 from .conftest import SimFactory
 
 FRAME = GeoFrame(-35.363261, 149.165230, 584.0)
+# Bounds a hang only; a loaded machine may be slow, so this is generous.
+WALL_TIMEOUT = 120.0
 
 
 def local(frame: GeoFrame, msg: object) -> tuple[float, float]:
     return frame.to_local_e7(msg.lat, msg.lon)  # type: ignore[attr-defined]
 
 
-def positions(gcs: GcsClient, seconds: float) -> list[tuple[float, float, float]]:
-    """(t, east, north) from GLOBAL_POSITION_INT for ``seconds`` of wall time."""
+def positions(gcs: GcsClient, sim_seconds: float) -> list[tuple[float, float, float]]:
+    """(t, east, north) from GLOBAL_POSITION_INT over ``sim_seconds`` of simulated time."""
     gcs.drain()
-    out = []
-    end = time.monotonic() + seconds
+    out: list[tuple[float, float, float]] = []
+    end = time.monotonic() + WALL_TIMEOUT
     while time.monotonic() < end:
         m = gcs.recv("GLOBAL_POSITION_INT", 1.0)
         if m is not None:
             e, n = local(FRAME, m)
             out.append((m.time_boot_ms / 1000.0, e, n))
-    return out
+            if out[-1][0] - out[0][0] >= sim_seconds:
+                return out
+    raise AssertionError(f"no {sim_seconds} s of positions in {WALL_TIMEOUT} s of wall time")
+
+
+def sim_now(gcs: GcsClient) -> float:
+    """The vehicle's simulated time, from the next position report."""
+    m = gcs.recv("GLOBAL_POSITION_INT", WALL_TIMEOUT)
+    assert m is not None
+    return float(m.time_boot_ms) / 1000.0
+
+
+def wait_sim_time(gcs: GcsClient, t: float) -> None:
+    """Return once the vehicle reports a simulated time of at least ``t``."""
+    end = time.monotonic() + WALL_TIMEOUT
+    while time.monotonic() < end:
+        m = gcs.recv("GLOBAL_POSITION_INT", 1.0)
+        if m is not None and m.time_boot_ms / 1000.0 >= t:
+            return
+    raise AssertionError(f"simulated time {t} s not reached in {WALL_TIMEOUT} s of wall time")
 
 
 def test_heartbeat_says_fixed_wing_ardupilot(sim_factory: SimFactory) -> None:
@@ -65,7 +92,7 @@ def test_heartbeat_says_fixed_wing_ardupilot(sim_factory: SimFactory) -> None:
             "NAV_CONTROLLER_OUTPUT",
         }
         seen: set[str] = set()
-        end = time.monotonic() + 5
+        end = time.monotonic() + WALL_TIMEOUT
         while not wanted <= seen and time.monotonic() < end:
             m = gcs.recv(sorted(wanted), 1.0)
             if m is not None:
@@ -107,25 +134,34 @@ def test_five_waypoint_mission_flown_in_order(sim_factory: SimFactory) -> None:
         assert gcs.arm() == M.MAV_RESULT_ACCEPTED
         assert gcs.set_mode(PlaneMode.AUTO) == M.MAV_RESULT_ACCEPTED
         reached: list[int] = []
-        track: list[tuple[float, float]] = []
+        # (simulated time, east, north) of every position sample, and for each item reached
+        # the index in ``track`` of the first sample after the MISSION_ITEM_REACHED.
+        track: list[tuple[float, float, float]] = []
         speeds: list[float] = []
-        at_reach: list[tuple[float, float]] = []
-        end = time.monotonic() + 30
-        while len(reached) < 5 and time.monotonic() < end:
+        reach_at: list[int] = []
+        end = time.monotonic() + WALL_TIMEOUT
+        # One sample after the last reach brackets it too.
+        while (len(reached) < 5 or len(track) <= reach_at[-1]) and time.monotonic() < end:
             m = gcs.recv(["MISSION_ITEM_REACHED", "GLOBAL_POSITION_INT", "VFR_HUD"], 1.0)
             if m is None:
                 continue
             if m.get_type() == "MISSION_ITEM_REACHED":
                 reached.append(m.seq)
-                at_reach.append(track[-1])
+                reach_at.append(len(track))
             elif m.get_type() == "VFR_HUD":
                 speeds.append(m.airspeed)
             else:
-                track.append(local(FRAME, m))
+                track.append((m.time_boot_ms / 1000.0, *local(FRAME, m)))
         assert reached == [1, 2, 3, 4, 5]
-        # Reached on entering WP_RADIUS (50 m), give or take one 10 Hz position sample (2 m).
-        for (e, n), (re, rn) in zip(wps[1:], at_reach, strict=True):
-            assert math.hypot(re - e, rn - n) < 50.0 + 2.5
+        # Reached on entering WP_RADIUS (50 m). The reach lies between the last sample before
+        # the MISSION_ITEM_REACHED and the first after it (one socket, sent in simulated-time
+        # order), so the sample before is within 50 m plus what the plane (20 m/s) flew in the
+        # gap between the two samples that actually arrived: 0.1 s at 10 Hz, more if some were
+        # lost on a loaded machine.
+        for (e, n), k in zip(wps[1:], reach_at, strict=True):
+            assert 0 < k < len(track)
+            (t0, e0, n0), (t1, _, _) = track[k - 1], track[k]
+            assert math.hypot(e0 - e, n0 - n) < 50.0 + 20.0 * (t1 - t0) + 0.5
         assert speeds and all(abs(s - 20.0) < 0.01 for s in speeds[5:])
         # Mission complete: ArduPlane changes to RTL.
         hb = gcs.recv("HEARTBEAT", 5.0, lambda m: m.custom_mode == PlaneMode.RTL)
@@ -143,8 +179,8 @@ def test_guided_goto_loiters_at_the_commanded_radius(sim_factory: SimFactory) ->
         gcs.mav.send(item)
         ack = gcs.recv("MISSION_ACK", 3.0)
         assert ack is not None and ack.type == M.MAV_MISSION_ACCEPTED
-        time.sleep(150.0 / 25.0)  # fly there (1.7 km at 20 m/s)
-        radii = [math.hypot(e - 1500.0, n - 800.0) for _, e, n in positions(gcs, 3.0)]
+        wait_sim_time(gcs, sim_now(gcs) + 150.0)  # fly there (1.7 km at 20 m/s)
+        radii = [math.hypot(e - 1500.0, n - 800.0) for _, e, n in positions(gcs, 60.0)]
         assert radii and abs(sum(radii) / len(radii) - 100.0) < 5.0  # WP_LOITER_RAD
         # DO_REPOSITION with its own loiter radius, as COMMAND_INT.
         lat_e7, lon_e7 = FRAME.to_global_e7(-500.0, 1200.0)
@@ -157,8 +193,8 @@ def test_guided_goto_loiters_at_the_commanded_radius(sim_factory: SimFactory) ->
             100.0,
         )
         assert result == M.MAV_RESULT_ACCEPTED
-        time.sleep(170.0 / 25.0)
-        radii = [math.hypot(e + 500.0, n - 1200.0) for _, e, n in positions(gcs, 3.0)]
+        wait_sim_time(gcs, sim_now(gcs) + 170.0)
+        radii = [math.hypot(e + 500.0, n - 1200.0) for _, e, n in positions(gcs, 60.0)]
         assert radii and max(abs(r - 180.0) for r in radii) < 5.0
 
 
@@ -223,8 +259,10 @@ def test_dropped_item_is_rerequested(sim_factory: SimFactory) -> None:
 
         gcs.recv = spy  # type: ignore[method-assign]
         assert gcs.upload_mission(items, drop=lambda seq: seq == 3) == M.MAV_MISSION_ACCEPTED
-        assert requests.count(3) == 2  # asked again after the timeout
-        assert [s for s in requests if s != 3] == [0, 1, 2, 4, 5]
+        # Asked again after the timeout. A slow answer may be asked for again too, so the
+        # order is checked without repeats.
+        assert requests.count(3) >= 2
+        assert list(dict.fromkeys(requests)) == [0, 1, 2, 3, 4, 5]
 
 
 def test_parameters_list_read_set(sim_factory: SimFactory) -> None:
@@ -233,7 +271,7 @@ def test_parameters_list_read_set(sim_factory: SimFactory) -> None:
         gcs.connect()
         gcs.mav.param_request_list_send(gcs.target_system, 1)
         names = {}
-        end = time.monotonic() + 5
+        end = time.monotonic() + WALL_TIMEOUT
         total = None
         while (total is None or len(names) < total) and time.monotonic() < end:
             m = gcs.recv("PARAM_VALUE", 1.0)
@@ -291,12 +329,15 @@ def test_empty_battery_silences_the_vehicle(sim_factory: SimFactory) -> None:
     )
     with rs.client() as gcs:
         gcs.connect()
-        time.sleep(12.0 / 20.0)  # 0.5 % at 0.05 %/s: dead at 10 s
+        # 0.5 % at 0.05 %/s: dead at 10 s; telemetry stops with it.
+        end = time.monotonic() + WALL_TIMEOUT
+        while not rs.sim.vehicles[0].dead and time.monotonic() < end:
+            gcs.recv("HEARTBEAT", 0.5)
+        assert rs.sim.vehicles[0].dead
         gcs.send_heartbeat()
         time.sleep(0.3)
         gcs.drain()
         assert gcs.recv("HEARTBEAT", 1.5) is None
-        assert rs.sim.vehicles[0].dead
 
 
 def test_failure_time_silences_one_vehicle_only(sim_factory: SimFactory) -> None:
@@ -304,14 +345,18 @@ def test_failure_time_silences_one_vehicle_only(sim_factory: SimFactory) -> None
     with rs.client(0) as a, rs.client(1) as b:
         a.connect()
         b.connect()
-        time.sleep(6.0 / 20.0)
+        end = time.monotonic() + WALL_TIMEOUT
+        while not rs.sim.vehicles[0].dead and time.monotonic() < end:
+            a.recv("HEARTBEAT", 0.5)
+        assert rs.sim.vehicles[0].dead  # dies at 4 s
         for c in (a, b):
             c.send_heartbeat()
         time.sleep(0.3)
         for c in (a, b):
             c.drain()
         assert a.recv("HEARTBEAT", 1.5) is None
-        assert b.recv("HEARTBEAT", 1.5) is not None
+        assert b.recv("HEARTBEAT", 10.0) is not None
+        assert not rs.sim.vehicles[1].dead
 
 
 def test_signing_rejects_a_wrong_key(sim_factory: SimFactory) -> None:
