@@ -220,6 +220,7 @@ class Simulation:
         """One line for the log at exit: what arrived and what was refused or dropped."""
         c = self.input_counters()
         keys = (
+            "datagrams_in",
             "messages_in",
             "bad_frames",
             "bad_signature",

@@ -137,6 +137,7 @@ class VehicleEndpoint:
     def receive_datagram(self, data: bytes, peer: Hashable, now: float) -> None:
         if self.silent:
             return
+        self.counters["datagrams_in"] += 1
         parser = self._parser(peer)
         try:
             msgs = parser.parse_buffer(data) or []
