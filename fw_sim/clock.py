@@ -37,6 +37,12 @@ class ScaledClock:
     def wall_delay(self, deadline: float) -> float | None:
         return max(0.0, (deadline - self.now()) / self.speedup)
 
+    def slip_to(self, t: float) -> None:
+        """Make simulated time ``t`` now: a process that cannot keep up lets time slip rather
+        than fall ever further behind (and spend ever longer catching up)."""
+        self._start = t
+        self._wall0 = time.monotonic()
+
     def set_speedup(self, speedup: float) -> None:
         """Change the rate without a jump in simulated time (SIM_SPEEDUP may be set live)."""
         if speedup <= 0:

@@ -200,13 +200,21 @@ class Simulation:
                 ep.handle_timer(now)
 
     def next_deadline(self) -> float:
-        """The next time anything is due: an endpoint timer, or the next physics step."""
-        best = self.fleet.time + self.fleet.dt
+        """The next time anything can happen: the next physics step, or now if a timer is due.
+
+        Timers run in ``advance_to`` at the simulated time of the last whole step, so a
+        deadline between two steps is served at the second of them; waking for it earlier
+        would only spin (a 1 kHz SET_MESSAGE_INTERVAL used to busy-loop the host). So, as
+        ArduPlane sends at most once per main loop, nothing is sent more often than once a
+        physics step.
+        """
+        fleet = self.fleet
+        due = fleet.time + DUE_EPSILON
         for ep in self.endpoints:
             d = ep.get_timer()
-            if d is not None and d < best:
-                best = d
-        return best
+            if d is not None and d <= due:
+                return d
+        return fleet.time + fleet.dt
 
     def input_counters(self) -> Counter[str]:
         """Every endpoint's counters summed (bad frames, denied commands, pack errors, ...)."""

@@ -18,7 +18,7 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from typing import cast
 
-from fw_sim.clock import Clock, ManualClock
+from fw_sim.clock import Clock, ManualClock, ScaledClock
 from fw_sim.lockstep import (
     BYE,
     ControlError,
@@ -36,6 +36,11 @@ Address = tuple[str, int]
 
 _CONTROL = -1  # selector key data of the lockstep control socket
 _DRAIN_LIMIT = 10_000  # datagrams per vehicle socket per STEP: a flood cannot hang a step
+# Physics steps between two looks at the sockets when behind: a speed-up the CPU cannot follow
+# (SIM_SPEEDUP may be set to 1000 by any peer) must not stop the vehicles answering.
+_MAX_STEPS_PER_TURN = 100
+# Real seconds the simulation may fall behind its clock before simulated time slips.
+_MAX_LAG_WALL = 1.0
 
 
 class PortInUseError(OSError):
@@ -126,6 +131,10 @@ class UdpHost:
             now = self.clock.now()
             if until is not None and now >= until:
                 now = until
+            limit = sim.time + _MAX_STEPS_PER_TURN * sim.fleet.dt
+            if now > limit:
+                self._behind(now)
+                now = limit
             sim.advance_to(now)
             t = sim.time
             for k in range(len(self.sockets)):
@@ -140,6 +149,22 @@ class UdpHost:
                 k = key.data
                 self._receive(k, 64)  # bounded: a flood cannot starve the other vehicles
                 self._flush(k, sim.time)
+
+    def _behind(self, now: float) -> None:
+        clock = self.clock
+        if not isinstance(clock, ScaledClock):
+            return
+        if (now - self.sim.time) / clock.speedup <= _MAX_LAG_WALL:
+            return
+        clock.slip_to(self.sim.time)
+        self.counters["clock_slips"] += 1
+        n = self.counters["clock_slips"]
+        if n in (1, 10, 100, 1000) or n % 10_000 == 0:
+            log.warning(
+                "cannot keep up with speed-up %g: simulated time slips (%d times so far)",
+                clock.speedup,
+                n,
+            )
 
     # --- lockstep --------------------------------------------------------------------------
 

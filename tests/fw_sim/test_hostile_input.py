@@ -20,12 +20,14 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from fw_sim.autopilot.mission import Cmd
 from fw_sim.autopilot.modes import PlaneMode
+from fw_sim.clock import ScaledClock
 from fw_sim.mavlink import endpoint as endpoint_module
 from fw_sim.mavlink import telemetry
 from fw_sim.mavlink.endpoint import MAX_PARSERS, MAX_PEERS
 from fw_sim.mavlink.fuzz import CLASSES, HANDLED, HostileTraffic, frame
 from fw_sim.mavlink.guard import BadInputLog
-from fw_sim.simulation import SimConfig
+from fw_sim.simulation import SimConfig, Simulation
+from fw_sim.udp import UdpHost
 
 from .harness import Harness, ack_of, of_type
 
@@ -451,3 +453,35 @@ def test_checksummed_random_payloads_never_raise(name: str, payload: bytes, seq:
     h.advance(1.0)
     h.assert_finite()
     assert h.ep.counters["handler_errors"] == 0
+
+
+# --- a peer cannot make the host spin or fall ever further behind --------------------------
+
+
+def test_a_1khz_stream_does_not_wake_the_host_between_physics_steps() -> None:
+    h = Harness()
+    assert h.command(Cmd.SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 1) == ACCEPTED
+    got = h.advance(1.0)
+    # Once per physics step at most (20 Hz at dt 0.05), as ArduPlane once per main loop.
+    assert 19 <= len(of_type(got, "ATTITUDE")) <= 21
+    sim = h.sim
+    for _ in range(5):
+        assert sim.next_deadline() == pytest.approx(sim.time + sim.fleet.dt)
+        sim.advance_to(sim.next_deadline())
+        h.out()
+
+
+def test_a_speedup_the_cpu_cannot_follow_lets_time_slip() -> None:
+    sim = Simulation(SimConfig())
+    # A clock 10,000 simulated seconds ahead of the simulation: as if SIM_SPEEDUP were far
+    # beyond what the CPU can step.
+    clock = ScaledClock(1.0, start=10_000.0)
+    host = UdpHost(sim, clock, base_port=0)
+    try:
+        host.run(on_tick=lambda t: host.stop())
+    finally:
+        host.close()
+    # One turn steps a bounded amount, then the clock is brought back to the simulation.
+    assert 0 < sim.time <= 5.0 + 1e-9
+    assert host.counters["clock_slips"] == 1
+    assert clock.now() < 1_000.0
