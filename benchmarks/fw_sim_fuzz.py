@@ -128,12 +128,13 @@ def rss_kb(pid: int) -> tuple[int, int]:
 
 
 def answering(ports: list[int]) -> int:
-    """How many vehicles answer a well-formed PARAM_REQUEST_READ from a fresh GCS."""
+    """How many vehicles answer a well-formed PARAM_REQUEST_READ from a fresh GCS (any value:
+    the fuzz may have set SYSID_THISMAV, which is a legitimate parameter)."""
     mav = M.MAVLink(None, srcSystem=254, srcComponent=190)
     parser = M.MAVLink(None)
     parser.robust_parsing = True
     ok = 0
-    for k, port in enumerate(ports):
+    for port in ports:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.settimeout(0.5)
         try:
@@ -142,14 +143,18 @@ def answering(ports: list[int]) -> int:
             while not found and time.monotonic() < end:
                 req = M.MAVLink_param_request_read_message(0, 0, b"SYSID_THISMAV", -1)
                 sock.sendto(req.pack(mav), ("127.0.0.1", port))
-                try:
-                    while not found:
+                # The vehicle streams telemetry to this new peer too: read until a second
+                # passes without the answer, then ask again.
+                ask_again = time.monotonic() + 1.0
+                while not found and time.monotonic() < min(ask_again, end):
+                    try:
                         data = sock.recv(65535)
-                        for m in parser.parse_buffer(data) or []:
-                            if m.get_type() == "PARAM_VALUE" and m.param_id == "SYSID_THISMAV":
-                                found = int(m.param_value) == k + 1
-                except TimeoutError:
-                    continue
+                    except TimeoutError:
+                        break
+                    for m in parser.parse_buffer(data) or []:
+                        found = found or (
+                            m.get_type() == "PARAM_VALUE" and m.param_id == "SYSID_THISMAV"
+                        )
             ok += found
         finally:
             sock.close()
