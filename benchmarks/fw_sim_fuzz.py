@@ -18,7 +18,7 @@ counters on the way out), and the script prints
 - fw-sim's own input counters (datagrams in, bad frames, denied commands, pack errors, ...).
 
 Usage: python benchmarks/fw_sim_fuzz.py [--count 100000] [--seed 1] [--vehicles 5]
-       [--rate 3000] [--sources 32] [--lethal] [--keep-log PATH]
+       [--rate 3000] [--sources 32] [--lethal] [--keep-log PATH] [--fw-sim-from DIR]
 Exit status 0 when there were no deaths and no tracebacks, 1 otherwise.
 """
 
@@ -70,7 +70,7 @@ class Tally:
     rss_peak_kb: int = 0
 
 
-def start_fw_sim(workdir: Path, vehicles: int, n: int) -> FwSim:
+def start_fw_sim(workdir: Path, vehicles: int, n: int, pythonpath: str | None = None) -> FwSim:
     ready = workdir / f"ready{n}.json"
     log_path = workdir / f"fw_sim{n}.log"
     argv = [
@@ -90,8 +90,14 @@ def start_fw_sim(workdir: Path, vehicles: int, n: int) -> FwSim:
         "--log-level",
         "INFO",
     ]
+    env = dict(os.environ)
+    if pythonpath is not None:
+        env["PYTHONPATH"] = os.pathsep.join([pythonpath, env.get("PYTHONPATH", "")])
     with log_path.open("wb") as log:
-        proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=log)
+        # ``python -m`` puts the working directory first on the path: run from DIR.
+        proc = subprocess.Popen(
+            argv, stdout=subprocess.DEVNULL, stderr=log, env=env, cwd=pythonpath
+        )
     deadline = time.monotonic() + 120
     while not ready.exists():
         if proc.poll() is not None or time.monotonic() > deadline:
@@ -192,6 +198,12 @@ def main(argv: list[str] | None = None) -> int:
         help="also send what legitimately kills a vehicle (flight termination, SIM_FAIL_TIME)",
     )
     p.add_argument("--keep-log", default=None, metavar="PATH", help="copy fw-sim's log here")
+    p.add_argument(
+        "--fw-sim-from",
+        default=None,
+        metavar="DIR",
+        help="run the fw_sim package found in DIR (e.g. another checkout, for a before/after)",
+    )
     args = p.parse_args(argv)
     if args.count < 0 or args.vehicles < 1 or args.rate <= 0 or args.sources < 1:
         p.error("--count >= 0, --vehicles >= 1, --rate > 0 and --sources >= 1")
@@ -207,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
         s.bind(("127.0.0.1", 0))
         s.setblocking(False)
     kinds: dict[str, int] = {}
-    sim = start_fw_sim(workdir, args.vehicles, 0)
+    sim = start_fw_sim(workdir, args.vehicles, 0, args.fw_sim_from)
     tally.logs.append(sim.log_path)
     rss_start = sim.rss_start_kb
     # What the vehicles cost with nobody talking to them (no peer: no telemetry is built).
@@ -221,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
             if sim.proc.poll() is not None:
                 tally.deaths.append(int(sim.proc.returncode))
                 stop(sim, tally)
-                sim = start_fw_sim(workdir, args.vehicles, len(tally.logs))
+                sim = start_fw_sim(workdir, args.vehicles, len(tally.logs), args.fw_sim_from)
                 tally.logs.append(sim.log_path)
             kind, data = traffic.datagram()
             kinds[kind] = kinds.get(kind, 0) + 1
