@@ -133,7 +133,7 @@ class UdpHost:
                 now = until
             limit = sim.time + _MAX_STEPS_PER_TURN * sim.fleet.dt
             if now > limit:
-                self._behind(now)
+                self._behind(now, limit)
                 now = limit
             sim.advance_to(now)
             t = sim.time
@@ -150,13 +150,15 @@ class UdpHost:
                 self._receive(k, 64)  # bounded: a flood cannot starve the other vehicles
                 self._flush(k, sim.time)
 
-    def _behind(self, now: float) -> None:
+    def _behind(self, now: float, limit: float) -> None:
+        """The clock says ``now`` but this turn only steps to ``limit``; too far behind, the
+        clock is set back to ``limit`` (where the simulation will be after the turn)."""
         clock = self.clock
         if not isinstance(clock, ScaledClock):
             return
         if (now - self.sim.time) / clock.speedup <= _MAX_LAG_WALL:
             return
-        clock.slip_to(self.sim.time)
+        clock.slip_to(limit)
         self.counters["clock_slips"] += 1
         n = self.counters["clock_slips"]
         if n in (1, 10, 100, 1000) or n % 10_000 == 0:

@@ -484,4 +484,5 @@ def test_a_speedup_the_cpu_cannot_follow_lets_time_slip() -> None:
     # One turn steps a bounded amount, then the clock is brought back to the simulation.
     assert 0 < sim.time <= 5.0 + 1e-9
     assert host.counters["clock_slips"] == 1
-    assert clock.now() < 1_000.0
+    # The clock now runs on from where the simulation is.
+    assert sim.time <= clock.now() < 1_000.0
