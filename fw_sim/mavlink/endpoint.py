@@ -169,8 +169,12 @@ class VehicleEndpoint:
         parser = new_mavlink(self.sysid, COMPID, self._key)
         self._parsers[peer] = parser
         if len(self._parsers) > MAX_PARSERS:
-            self._parsers.popitem(last=False)
-            self.counters["parsers_evicted"] += 1
+            # The least recently used that is not a peer: a flood from many ports must not
+            # cost a ground station its parser (and its signing replay state).
+            victim = next((p for p in self._parsers if p not in self.peers), None)
+            if victim is not None:
+                del self._parsers[victim]
+                self.counters["parsers_evicted"] += 1
         return parser
 
     def _bad(self, kind: str, detail: str) -> None:
@@ -209,6 +213,7 @@ class VehicleEndpoint:
             # ArduPilot's handle_timesync: a request (tc1 = 0) is answered with our time since
             # boot in nanoseconds and the requester's ts1; a reply (tc1 != 0) needs nothing.
             if msg.tc1 == 0:
+                # Never 0 (at boot): a tc1 of 0 would read as a request and be answered back.
                 tc1 = min(max(int(now * 1e9), 1), INT64_MAX)
                 self._reply(M.MAVLink_timesync_message(tc1, msg.ts1), peer)
         elif kind == "PARAM_REQUEST_LIST":

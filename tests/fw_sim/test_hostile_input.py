@@ -282,6 +282,12 @@ def test_garbage_from_many_ports_keeps_the_parser_table_bounded() -> None:
     assert len(h.ep.peers) <= MAX_PEERS
     assert h.peer in h.ep.peers
     assert len(h.ep._parsers) <= MAX_PARSERS
+    # The ground station's parser survives a garbage flood from many ports.
+    h.send(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    gcs_parser = h.ep._parsers[h.peer]
+    for port in range(1000):
+        h.send_bytes(b"\xfe\x01", peer=("10.0.0.3", port))
+    assert h.ep._parsers[h.peer] is gcs_parser
 
 
 def test_bad_input_is_logged_once_per_decade_without_traceback(
