@@ -131,6 +131,7 @@ LEAN_SILENCE: tuple[int, ...] = (
     int(M.MAVLINK_MSG_ID_MISSION_CURRENT),
     int(M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT),
     int(M.MAVLINK_MSG_ID_BATTERY_STATUS),
+    int(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE),
 )
 """Streamed messages an agent never reads (it needs position, SYS_STATUS and HEARTBEAT)."""
 
