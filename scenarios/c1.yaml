@@ -8,3 +8,10 @@ mobility:
   # The BS-connectivity rule behind the paper's figures (BS-CAP's published code): a
   # simulation oracle. The agent's own default, distributed, needs only Hellos (docs/bscap.md).
   connectivity: oracle
+  # The rest of BS-CAP's published simulator, which the paper's figures come from (each was
+  # measured against a port of it: docs/bscap.md): whole maps shared at full precision, the
+  # avoidance push along the whole away vector, and replanning from the position 1 s ahead.
+  merge: whole-map
+  map_share_bits: 16
+  avoidance_push: away
+  acceptance_lookahead_s: 1.0

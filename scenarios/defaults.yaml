@@ -47,6 +47,12 @@ swarm:
   launch_half_extent_m: [200.0, 200.0]  # [m] each in [0, 1000000]
   # Bank limit of a coordinated turn; turn rate = g tan(bank) / v (45 is conservative).
   max_bank_deg: 60.0  # [deg] in [1, 80]
+  # How fast the bank follows the guidance's demand (ArduPlane-class: 90). BS-CAP's point-mass
+  # UAVs turn at once: 100000 stands for that (docs/bscap.md).
+  roll_rate_deg_s: 90.0  # [deg/s] in [1, 100000]
+  # Period of the L1 lateral guidance (ArduPlane's NAVL1_PERIOD, default 17); shorter tracks a
+  # new heading more tightly.
+  l1_period_s: 17.0  # [s] in [1, 60]
   # Radius of the circle a target UAV or a relay loiters on (at most 32767: ArduPilot's
   # WP_LOITER_RAD, which the vehicle takes it as, is 16-bit).
   loiter_radius_m: 100.0  # [m] in (0, 32767]
@@ -106,6 +112,10 @@ mobility:
   merge: patch  # [-] one of patch, whole-map
   # Side of the pheromone patch in a Hello; odd.
   patch_cells: 5  # [cells] in [1, 1000000000]
+  # whole-map: bits per cell of the shared map, 6 (the Hello's code) or 8 or 16 (the wide share;
+  # BS-CAP's code shares full precision, and 6-bit floors hide cells visited over about 11
+  # minutes earlier).
+  map_share_bits: 6  # [bits] in [6, 16]
   # Connectivity weight: alpha(deg) = deg / beta for deg <= beta.
   beta: 1.5  # [-] in (0, 3]
   # A neighbour within this fraction of R of a candidate counts 1 towards its degree; the weight
@@ -138,6 +148,12 @@ mobility:
   avoidance_away_m: 60.0  # [m] in (0, 1000000]
   # Avoidance waypoint offset along the own heading.
   avoidance_forward_m: 60.0  # [m] in [0, 1000000]
+  # sideways: the away offset across the own heading only (a fixed wing cannot back off); away:
+  # the whole vector away from the neighbour, as BS-CAP's published code.
+  avoidance_push: sideways  # [-] one of sideways, away
+  # A waypoint also counts as reached when the position predicted this far ahead is within the
+  # acceptance radius (BS-CAP's published code: 1 s; 0: the current position only).
+  acceptance_lookahead_s: 0.0  # [s] in [0, 10]
   # BS-CAP: a UAV with no route at all heads for the BS instead of taking the unmasked best
   # score.
   return_to_bs_without_route: false  # [-] true or false

@@ -98,7 +98,7 @@ PARAM_NAMES: Final[tuple[bytes, ...]] = (
     b"%s%n%x",
     b"\x00" * 16,
 )
-_INT_LIMITS: Final[dict[str, tuple[int, int]]] = {
+INT_LIMITS: Final[dict[str, tuple[int, int]]] = {
     "uint8_t": (0, 0xFF),
     "int8_t": (-0x80, 0x7F),
     "uint16_t": (0, 0xFFFF),
@@ -185,7 +185,7 @@ class HostileTraffic:
         return self.rng.uniform(-1e4, 1e4)
 
     def int_value(self, ctype: str) -> int:
-        low, high = _INT_LIMITS[ctype]
+        low, high = INT_LIMITS[ctype]
         r = self.rng.random()
         if r < 0.3:
             return self.rng.choice((low, high, 0, 1, 2, 3))

@@ -52,6 +52,8 @@ def airframe_params(s: Scenario) -> AirframeParams:
         min_speed=min(10.0, speed),
         max_speed=max(50.0, speed),
         max_bank_deg=s.swarm.max_bank_deg,
+        roll_rate_deg_s=s.swarm.roll_rate_deg_s,
+        l1_period=s.swarm.l1_period_s,
         cruise_altitude=s.swarm.altitude_m,
     )
 

@@ -71,6 +71,7 @@ CONTROL_PACKET_TYPES: tuple[str, ...] = (
     "route_setup",
     "pheromone_map",
     "ack",
+    "pheromone_map_wide",
 )
 """The control packet types (every mesh packet type but data), each with its own
 ``control_overhead_<type>`` metric, 0 if never sent: every seed has the same metric names,

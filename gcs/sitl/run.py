@@ -408,6 +408,8 @@ class _Runner:
                 "min_speed": af.min_speed,
                 "max_speed": af.max_speed,
                 "max_bank_deg": af.max_bank_deg,
+                "roll_rate_deg_s": af.roll_rate_deg_s,
+                "l1_period": af.l1_period,
                 "cruise_altitude": af.cruise_altitude,
             },
             "battery": {

@@ -24,7 +24,7 @@ from fw_sim.clock import ScaledClock
 from fw_sim.mavlink import endpoint as endpoint_module
 from fw_sim.mavlink import telemetry
 from fw_sim.mavlink.endpoint import MAX_PARSERS, MAX_PEERS
-from fw_sim.mavlink.fuzz import CLASSES, HANDLED, HostileTraffic, frame
+from fw_sim.mavlink.fuzz import CLASSES, HANDLED, INT_LIMITS, HostileTraffic, frame
 from fw_sim.mavlink.guard import BadInputLog
 from fw_sim.simulation import SimConfig, Simulation
 from fw_sim.udp import UdpHost
@@ -345,16 +345,6 @@ _FLOATS = st.one_of(
     st.floats(width=32, allow_nan=True, allow_infinity=True),
     st.sampled_from([math.nan, math.inf, -math.inf, 1e38, -1e38, 3.4e38, 70000.0, 1e15, 0.0]),
 )
-_INT_RANGES = {
-    "uint8_t": (0, 0xFF),
-    "int8_t": (-0x80, 0x7F),
-    "uint16_t": (0, 0xFFFF),
-    "int16_t": (-0x8000, 0x7FFF),
-    "uint32_t": (0, 0xFFFFFFFF),
-    "int32_t": (-(2**31), 2**31 - 1),
-    "uint64_t": (0, 2**64 - 1),
-    "int64_t": (-(2**63), 2**63 - 1),
-}
 
 
 def _field(ctype: str, length: int, name: str) -> st.SearchStrategy[Any]:
@@ -365,7 +355,7 @@ def _field(ctype: str, length: int, name: str) -> st.SearchStrategy[Any]:
     if ctype in ("float", "double"):
         one: st.SearchStrategy[Any] = _FLOATS
     else:
-        low, high = _INT_RANGES[ctype]
+        low, high = INT_LIMITS[ctype]
         one = st.one_of(st.integers(low, high), st.sampled_from([low, high, 0, 1, 2, 3]))
     if length:
         return st.lists(one, min_size=length, max_size=length)

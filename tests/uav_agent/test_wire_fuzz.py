@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from uav_agent.mesh.data_burst import DataBurstPacket
 from uav_agent.mesh.hello import Hello, MaskAnnouncement, NeighbourEntry
 from uav_agent.mesh.packet_types import HEADER_SIZE, PacketType, WireFormatError, frame, peek_type
-from uav_agent.mesh.pheromone_map import PheromoneMapShare
+from uav_agent.mesh.pheromone_map import PheromoneMapShare, WidePheromoneMapShare
 from uav_agent.mesh.routing_packets import (
     CONTROL_DECODERS,
     DataHeader,
@@ -37,6 +37,7 @@ from uav_agent.mobility.mask import MaskOrientation
 DECODERS: dict[PacketType, Any] = {
     PacketType.HELLO: Hello,
     PacketType.PHEROMONE_MAP: PheromoneMapShare,
+    PacketType.PHEROMONE_MAP_WIDE: WidePheromoneMapShare,
     **CONTROL_DECODERS,
     PacketType.DATA: DataHeader,
     PacketType.ACK: LinkAck,

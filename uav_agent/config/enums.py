@@ -4,7 +4,14 @@ from __future__ import annotations
 
 from enum import StrEnum
 
-__all__ = ["BsConnectivity", "MobilityModel", "PheromoneMerge", "RoutingScheme", "TargetSet"]
+__all__ = [
+    "AvoidancePush",
+    "BsConnectivity",
+    "MobilityModel",
+    "PheromoneMerge",
+    "RoutingScheme",
+    "TargetSet",
+]
 
 
 class RoutingScheme(StrEnum):
@@ -43,6 +50,13 @@ class PheromoneMerge(StrEnum):
 
     PATCH = "patch"
     WHOLE_MAP = "whole-map"
+
+
+class AvoidancePush(StrEnum):
+    """Which way a collision-avoidance waypoint pushes the UAV."""
+
+    SIDEWAYS = "sideways"
+    AWAY = "away"
 
 
 class TargetSet(StrEnum):

@@ -9,7 +9,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated
 
-from uav_agent.config.enums import BsConnectivity, MobilityModel, PheromoneMerge, RoutingScheme
+from uav_agent.config.enums import (
+    AvoidancePush,
+    BsConnectivity,
+    MobilityModel,
+    PheromoneMerge,
+    RoutingScheme,
+)
 from uav_agent.config.params import Param
 
 __all__ = ["HelloConfig", "MobilityConfig", "RadioConfig", "RoutingConfig"]
@@ -50,6 +56,17 @@ class MobilityConfig:
     patch_cells: Annotated[
         int, Param("cells", "Side of the pheromone patch in a Hello; odd.", ge=1)
     ] = 5
+    map_share_bits: Annotated[
+        int,
+        Param(
+            "bits",
+            "whole-map: bits per cell of the shared map, 6 (the Hello's code) or 8 or 16 (the "
+            "wide share; BS-CAP's code shares full precision, and 6-bit floors hide cells "
+            "visited over about 11 minutes earlier).",
+            ge=6,
+            le=16,
+        ),
+    ] = 6
     beta: Annotated[
         float,
         Param("1", "Connectivity weight: alpha(deg) = deg / beta for deg <= beta.", gt=0, le=3),
@@ -126,6 +143,25 @@ class MobilityConfig:
     avoidance_forward_m: Annotated[
         float, Param("m", "Avoidance waypoint offset along the own heading.", ge=0)
     ] = 60.0
+    avoidance_push: Annotated[
+        AvoidancePush,
+        Param(
+            "1",
+            "sideways: the away offset across the own heading only (a fixed wing cannot back "
+            "off); away: the whole vector away from the neighbour, as BS-CAP's published code.",
+        ),
+    ] = AvoidancePush.SIDEWAYS
+    acceptance_lookahead_s: Annotated[
+        float,
+        Param(
+            "s",
+            "A waypoint also counts as reached when the position predicted this far ahead is "
+            "within the acceptance radius (BS-CAP's published code: 1 s; 0: the current "
+            "position only).",
+            ge=0,
+            le=10,
+        ),
+    ] = 0.0
     return_to_bs_without_route: Annotated[
         bool,
         Param(

@@ -235,6 +235,10 @@ class Scenario:
                 f"routing.scheme {routing.scheme.value} needs mobility.model {required.value} "
                 f"or auto, got {mobility.model.value}",
             )
+        if mobility.map_share_bits not in (6, 8, 16):
+            yield Problem(
+                ("mobility.map_share_bits",), f"must be 6, 8 or 16, got {mobility.map_share_bits}"
+            )
         if mobility.patch_cells % 2 == 0:
             yield Problem(("mobility.patch_cells",), f"must be odd, got {mobility.patch_cells}")
         if not mobility.candidate_turns_deg:

@@ -140,6 +140,26 @@ class SwarmConfig:
             le=80,
         ),
     ] = 60.0
+    roll_rate_deg_s: Annotated[
+        float,
+        Param(
+            "deg/s",
+            "How fast the bank follows the guidance's demand (ArduPlane-class: 90). BS-CAP's "
+            "point-mass UAVs turn at once: 100000 stands for that (docs/bscap.md).",
+            ge=1,
+            le=100000,
+        ),
+    ] = 90.0
+    l1_period_s: Annotated[
+        float,
+        Param(
+            "s",
+            "Period of the L1 lateral guidance (ArduPlane's NAVL1_PERIOD, default 17); shorter "
+            "tracks a new heading more tightly.",
+            ge=1,
+            le=60,
+        ),
+    ] = 17.0
     loiter_radius_m: Annotated[
         float,
         Param(

@@ -20,7 +20,7 @@ from uav_agent.mesh.packet_types import (
     WireFormatError,
     peek_type,
 )
-from uav_agent.mesh.pheromone_map import PheromoneMapShare
+from uav_agent.mesh.pheromone_map import PheromoneMapShare, WidePheromoneMapShare
 from uav_agent.mesh.routing_packets import CONTROL_DECODERS, ControlPacket
 from uav_agent.mobility.pheromone import PheromoneMap, dequantise, dequantised_patch, quantise
 
@@ -37,12 +37,18 @@ def _decode_map(data: bytes) -> PheromoneMapShare:
     return PheromoneMapShare.decode(data)
 
 
+@lru_cache(maxsize=64)
+def _decode_wide_map(data: bytes) -> WidePheromoneMapShare:
+    return WidePheromoneMapShare.decode(data)
+
+
 @lru_cache(maxsize=256)
 def _decode_control(data: bytes, kind: PacketType) -> ControlPacket:
     return CONTROL_DECODERS[kind].decode(data)
 
 
-MeshPacket = Hello | PheromoneMapShare | ControlPacket
+MapShare = PheromoneMapShare | WidePheromoneMapShare
+MeshPacket = Hello | MapShare | ControlPacket
 
 
 def read_frame(data: bytes, counters: Counter[str], who: str) -> MeshPacket | None:
@@ -54,6 +60,8 @@ def read_frame(data: bytes, counters: Counter[str], who: str) -> MeshPacket | No
             return _decode_hello(bytes(data))
         if kind == PacketType.PHEROMONE_MAP:
             return _decode_map(bytes(data))
+        if kind == PacketType.PHEROMONE_MAP_WIDE:
+            return _decode_wide_map(bytes(data))
         if kind in CONTROL_DECODERS:
             return _decode_control(bytes(data), PacketType(kind))
         peek_type(data)  # a bad header raises here: malformed, not merely ignored
@@ -67,7 +75,7 @@ def read_frame(data: bytes, counters: Counter[str], who: str) -> MeshPacket | No
 
 def merge_heard(
     pheromone: PheromoneMap,
-    packet: Hello | PheromoneMapShare,
+    packet: Hello | MapShare,
     whole_map: bool,
     counters: Counter[str],
 ) -> None:
@@ -75,12 +83,18 @@ def merge_heard(
     if isinstance(packet, Hello):
         # The same Hello reaches every receiver: its values are looked up once (memoised).
         pheromone.merge_dequantised(packet.patch_centre_cell, dequantised_patch(packet.patch))
+    elif whole_map and isinstance(packet, WidePheromoneMapShare):
+        pheromone.merge_map(packet.values)
     elif whole_map:
         pheromone.merge_map(dequantise(packet.codes))
     else:
         counters["maps_ignored"] += 1
 
 
-def map_share(node_id: int, now: float, pheromone: PheromoneMap) -> bytes:
-    """Our whole map as a packet, for the whole-map merge option."""
-    return PheromoneMapShare(node_id, now, quantise(pheromone.values)).encode()
+def map_share(node_id: int, now: float, pheromone: PheromoneMap, bits: int = 6) -> bytes:
+    """Our whole map as a packet, for the whole-map merge option: 6-bit codes (type 8) or
+    the wide share's 8 or 16 bits (type 11)."""
+    if bits == 6:
+        return PheromoneMapShare(node_id, now, quantise(pheromone.values)).encode()
+    codes = WidePheromoneMapShare.quantise(pheromone.values, bits)
+    return WidePheromoneMapShare(node_id, now, bits, codes).encode()

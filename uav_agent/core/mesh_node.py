@@ -25,7 +25,7 @@ from uav_agent.core.io import Frame, Record
 from uav_agent.core.params import AgentParams
 from uav_agent.mesh.hello import Hello
 from uav_agent.mesh.neighbours import NeighbourTable, hello_interval
-from uav_agent.mesh.pheromone_map import PheromoneMapShare
+from uav_agent.mesh.pheromone_map import PheromoneMapShare, WidePheromoneMapShare
 from uav_agent.mobility.grid import Cell
 from uav_agent.mobility.pheromone import PheromoneMap
 from uav_agent.radio.burst import DataBurst
@@ -102,7 +102,7 @@ class MeshNode:
             self.counters["hellos_in"] += 1
             self.neighbours.on_hello(packet, now)
             merge_heard(self.pheromone, packet, self.params.whole_map_merge, self.counters)
-        elif isinstance(packet, PheromoneMapShare):
+        elif isinstance(packet, (PheromoneMapShare, WidePheromoneMapShare)):
             if packet.node_id != self.node_id:
                 merge_heard(self.pheromone, packet, self.params.whole_map_merge, self.counters)
         else:
@@ -196,7 +196,9 @@ class MeshNode:
                 # The map share rides with the periodic Hello only: it is large, and the
                 # triggered Hello is there for the plan, not the pheromone.
                 if periodic and p.whole_map_merge:
-                    self._frames.append(Frame(map_share(self.node_id, now, self.pheromone)))
+                    self._frames.append(
+                        Frame(map_share(self.node_id, now, self.pheromone, p.map_share_bits))
+                    )
             self._triggered_hello = math.inf
             if periodic:
                 self._next_hello = now + hello_interval(self.rng, p.neighbours)

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from uav_agent.config import Scenario
-from uav_agent.config.enums import MobilityModel, PheromoneMerge
+from uav_agent.config.enums import AvoidancePush, MobilityModel, PheromoneMerge
 from uav_agent.mesh.neighbours import NeighbourParams
 from uav_agent.mobility.bscap import BscapParams
 from uav_agent.mobility.concov import ConcovParams
@@ -33,6 +33,8 @@ class AgentParams:
     diffusion: float = 0.006
     pheromone_period_s: float = 1.0
     whole_map_merge: bool = False
+    map_share_bits: int = 6
+    """Bits per cell of the whole-map share: 6 (type 8) or 8 or 16 (the wide share, type 11)."""
     neighbours: NeighbourParams = field(default_factory=NeighbourParams)
     control_period_s: float = 1.0
     """How often the mobility model is asked where to fly, seconds."""
@@ -78,6 +80,7 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
         "avoidance_lookahead_s": m.avoidance_lookahead_s,
         "avoidance_away_m": m.avoidance_away_m,
         "avoidance_forward_m": m.avoidance_forward_m,
+        "avoidance_push_away": m.avoidance_push is AvoidancePush.AWAY,
     }
     if model is MobilityModel.BS_CAP:
         params = BscapParams(
@@ -86,6 +89,7 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
             bs_position=bs,
             acceptance_radius_m=m.acceptance_radius_m,
             pass_radius_m=m.pass_radius_m,
+            acceptance_lookahead_s=m.acceptance_lookahead_s,
             edge_margin_m=m.edge_margin_m,
             degree_full_weight_fraction=m.degree_full_weight_fraction,
             candidate_step_cells=m.candidate_step_cells,
@@ -178,6 +182,7 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
         diffusion=m.diffusion,
         pheromone_period_s=m.pheromone_period_s,
         whole_map_merge=m.merge is PheromoneMerge.WHOLE_MAP,
+        map_share_bits=m.map_share_bits,
         neighbours=NeighbourParams(
             hello_period_s=h.period_s,
             hello_jitter_s=h.jitter_s,

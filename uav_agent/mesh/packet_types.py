@@ -53,6 +53,7 @@ class PacketType(IntEnum):
     PHEROMONE_MAP = 8
     ROUTE_SETUP = 9
     DATA_BURST = 10
+    PHEROMONE_MAP_WIDE = 11
 
 
 @dataclass(frozen=True, slots=True)

@@ -88,3 +88,96 @@ class PheromoneMapShare:
             )
         codes = unpack_codes(body[_FIXED.size :], n).reshape(ny, nx)
         return cls(node_id, ms / 1000.0, codes)
+
+
+_WIDE_NAME = "WidePheromoneMapShare"
+_WIDE_FIXED = struct.Struct(">HIBBB")
+WIDE_BITS = (8, 16)
+"""Code widths a wide map share may carry."""
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class WidePheromoneMapShare:
+    """A node's whole map as 8- or 16-bit codes, ``codes[iy, ix]`` (type 11).
+
+    The 6-bit share floors every value to a multiple of 1/63, so a cell visited more than
+    about 11 minutes earlier (evaporation 0.6 %/s) reads 0 at every receiver; BS-CAP's
+    published code shares full-precision maps. Measured on a point-mass port of that code
+    (docs/bscap.md): 6-bit floors cost about 6 points of BS-connected time, 8 bits nothing
+    measurable. Added under a new type number, so the wire version is unchanged.
+
+    Wire layout, after the common 5-byte header; big-endian::
+
+        off  size              field
+          0     2              node_id     u16
+          2     4              send_time   u32, milliseconds of the sender's clock
+          6     1              nx          u8, cells west to east (1..255)
+          7     1              ny          u8, cells south to north (1..255)
+          8     1              bits        u8, 8 or 16
+          9  nx ny bits / 8    codes       floor(v * (2^bits - 1)), unsigned big-endian,
+                                           row-major from the southernmost row ([iy, ix])
+
+        body = 9 + nx ny bits / 8 bytes (7209 bytes for the 60 x 60 map at 16 bits).
+    """
+
+    node_id: int
+    send_time_s: float
+    bits: int
+    codes: NDArray[np.uint16]
+
+    def encode(self) -> bytes:
+        if self.bits not in WIDE_BITS:
+            raise WireFormatError(f"{_WIDE_NAME}.bits: {self.bits} not in {WIDE_BITS}")
+        if self.codes.ndim != 2:
+            raise WireFormatError(f"{_WIDE_NAME}.codes: shape {self.codes.shape} not 2-D")
+        ny, nx = self.codes.shape
+        if not (1 <= nx <= 255 and 1 <= ny <= 255):
+            raise WireFormatError(f"{_WIDE_NAME}.codes: shape {self.codes.shape} out of 1..255")
+        top = (1 << self.bits) - 1
+        if int(self.codes.max(initial=0)) > top or int(self.codes.min(initial=0)) < 0:
+            raise WireFormatError(f"{_WIDE_NAME}.codes: values must be 0..{top}")
+        if not 0 <= self.node_id <= 0xFFFF:
+            raise WireFormatError(f"{_WIDE_NAME}.node_id: {self.node_id} out of range 0..65535")
+        ms = round(self.send_time_s * 1000.0)
+        if not 0 <= ms <= 0xFFFFFFFF:
+            raise WireFormatError(f"{_WIDE_NAME}.send_time: {self.send_time_s} s out of range")
+        dtype = ">u1" if self.bits == 8 else ">u2"
+        body = (
+            _WIDE_FIXED.pack(self.node_id, ms, nx, ny, self.bits)
+            + np.ascontiguousarray(self.codes, dtype=dtype).tobytes()
+        )
+        return frame(PacketType.PHEROMONE_MAP_WIDE, body)
+
+    @classmethod
+    def decode(cls, data: bytes | bytearray | memoryview) -> WidePheromoneMapShare:
+        body = bytes(unframe(data, PacketType.PHEROMONE_MAP_WIDE))
+        if len(body) < _WIDE_FIXED.size:
+            raise WireFormatError(
+                f"{_WIDE_NAME}: body of {len(body)} bytes, need {_WIDE_FIXED.size}"
+            )
+        node_id, ms, nx, ny, bits = _WIDE_FIXED.unpack_from(body, 0)
+        if nx == 0 or ny == 0:
+            raise WireFormatError(f"{_WIDE_NAME}.nx: empty map {nx} x {ny}")
+        if bits not in WIDE_BITS:
+            raise WireFormatError(f"{_WIDE_NAME}.bits: {bits} not in {WIDE_BITS}")
+        need = nx * ny * bits // 8
+        if len(body) != _WIDE_FIXED.size + need:
+            raise WireFormatError(
+                f"{_WIDE_NAME}.codes: {len(body) - _WIDE_FIXED.size} bytes, need {need}"
+            )
+        dtype = ">u1" if bits == 8 else ">u2"
+        raw = np.frombuffer(body, dtype=dtype, offset=_WIDE_FIXED.size).reshape(ny, nx)
+        return cls(node_id, ms / 1000.0, bits, raw.astype(np.uint16))
+
+    @property
+    def values(self) -> NDArray[np.float64]:
+        """The map's values, ``code / (2^bits - 1)``."""
+        return np.asarray(self.codes, dtype=np.float64) / float((1 << self.bits) - 1)
+
+    @staticmethod
+    def quantise(values: NDArray[np.floating], bits: int) -> NDArray[np.uint16]:
+        """``floor(v * (2^bits - 1))`` of ``v`` clipped to [0, 1]: floor, so an echoed value
+        never exceeds what its sender held (see :func:`uav_agent.mobility.pheromone.quantise`)."""
+        top = float((1 << bits) - 1)
+        v = np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0)
+        return np.floor(v * top + 1e-9).astype(np.uint16)

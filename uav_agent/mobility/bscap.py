@@ -48,6 +48,7 @@ from uav_agent.mobility.connectivity import (
     degree_and_local_bs_connected,
     distributed_bs_connected,
     oracle_bs_connected,
+    oracle_weighted_degree,
 )
 from uav_agent.mobility.grid import Cell, Grid, Vec2
 from uav_agent.mobility.pheromone import BoolGrid, PheromoneMap
@@ -98,6 +99,9 @@ class BscapParams:
         avoidance_lookahead_s: prediction horizon for avoidance, seconds.
         avoidance_away_m: avoidance leg away from the neighbour, metres.
         avoidance_forward_m: avoidance leg along the own heading, metres.
+        avoidance_push_away: push along the whole away vector (authors' code), not sideways.
+        acceptance_lookahead_s: the waypoint also counts as reached when the position this
+            far ahead is within ``acceptance_radius_m`` (authors' code: 1 s), seconds.
         tie_tolerance: scores within this of the best count as tied.
     """
 
@@ -106,6 +110,7 @@ class BscapParams:
     bs_position: Vec2 = (3000.0, 200.0)
     acceptance_radius_m: float = 50.0
     pass_radius_m: float = 250.0
+    acceptance_lookahead_s: float = 0.0
     edge_margin_m: float = 40.0
     degree_full_weight_fraction: float = 0.6
     candidate_step_cells: int = 2
@@ -121,6 +126,7 @@ class BscapParams:
     avoidance_lookahead_s: float = 1.0
     avoidance_away_m: float = 60.0
     avoidance_forward_m: float = 60.0
+    avoidance_push_away: bool = False
     tie_tolerance: float = 1e-12
 
     def __post_init__(self) -> None:
@@ -154,6 +160,7 @@ class BscapParams:
             lookahead_s=self.avoidance_lookahead_s,
             away_m=self.avoidance_away_m,
             forward_m=self.avoidance_forward_m,
+            push_away=self.avoidance_push_away,
         )
 
 
@@ -285,7 +292,9 @@ def _select_waypoint(
             _own_cell(grid, own), pheromone, rng, Reason.EDGE, step=step, mask=mask, tolerance=tol
         )
     wp = own.waypoint
-    if not waypoint_reached(own, wp, params.acceptance_radius_m, params.pass_radius_m):
+    if not waypoint_reached(
+        own, wp, params.acceptance_radius_m, params.pass_radius_m, params.acceptance_lookahead_s
+    ):
         return Decision(wp, Reason.KEEP)
     return choose_forward_candidate(
         own, _own_cell(grid, own), others, pheromone, rng, params, mask=mask, oracle=oracle
@@ -340,6 +349,17 @@ def choose_forward_candidate(
         params.radio_range_m,
         params.degree_full_weight_fraction,
     )
+    if rule is BsConnectivity.ORACLE and oracle is not None:
+        # The published rule reads every UAV's next waypoint and the BS, from everybody's
+        # last Hello (the authors' channel is global): degree on the same global view.
+        deg = oracle_weighted_degree(
+            points,
+            own.node_id,
+            oracle,
+            params.bs_position,
+            params.radio_range_m,
+            params.degree_full_weight_fraction,
+        )
     alpha = [alpha_weight(d, params.beta) for d in deg]
     score = [a * (1.0 - pk) for a, pk in zip(alpha, p, strict=True)]  # alpha * (1 - p)
     connected: list[bool]

@@ -29,6 +29,7 @@ class AvoidanceParams:
         lookahead_s: how far ahead positions are predicted, seconds.
         away_m: length of the avoidance leg away from the neighbour, metres.
         forward_m: length of the leg along the own heading, metres.
+        push_away: see the field.
     """
 
     enabled: bool = True
@@ -36,6 +37,9 @@ class AvoidanceParams:
     lookahead_s: float = 1.0
     away_m: float = 60.0
     forward_m: float = 60.0
+    push_away: bool = False
+    """The whole vector away from the neighbour (BS-CAP's published code), not only its part
+    across the own heading."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,6 +78,15 @@ def avoidance_waypoint(
         return None
     sep, node_id, them = best
     fwd = (math.sin(own.heading_rad), math.cos(own.heading_rad))
+    if params.push_away:
+        # The authors' push: away from the neighbour's predicted point plus the own heading.
+        # Head-on the two cancel and the waypoint lands on the UAV, which then replans at once.
+        away = ((me[0] - them[0]) / sep, (me[1] - them[1]) / sep) if sep > 1e-9 else fwd
+        wp = (
+            own.position[0] + params.away_m * away[0] + params.forward_m * fwd[0],
+            own.position[1] + params.away_m * away[1] + params.forward_m * fwd[1],
+        )
+        return Avoidance(waypoint=wp, node_id=node_id, predicted_separation_m=sep)
     right = (fwd[1], -fwd[0])
     # Only the part of "away" across the heading is used: a fixed wing cannot back off,
     # and in a head-on encounter away + forward would cancel and put the waypoint on the

@@ -126,6 +126,7 @@ class ConcovParams:
     avoidance_lookahead_s: float = 1.0
     avoidance_away_m: float = 60.0
     avoidance_forward_m: float = 60.0
+    avoidance_push_away: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.omega <= 1.0:
@@ -154,6 +155,7 @@ class ConcovParams:
             lookahead_s=self.avoidance_lookahead_s,
             away_m=self.avoidance_away_m,
             forward_m=self.avoidance_forward_m,
+            push_away=self.avoidance_push_away,
         )
 
 

@@ -168,6 +168,24 @@ def oracle_bs_connected(
     )
 
 
+def oracle_weighted_degree(
+    candidates: Sequence[Vec2],
+    own_id: int,
+    oracle: OracleView,
+    bs_position: Vec2,
+    radio_range_m: float,
+    full_fraction: float = 0.6,
+) -> list[float]:
+    """ORACLE rule's degree: ``weighted_degree`` over every other UAV's next waypoint and the
+    BS, as the BS-CAP authors' code computes it (their Hello channel reaches everybody)."""
+    planned = [p for node, p in sorted(oracle.next_waypoints.items()) if node != own_id]
+    planned.append(bs_position)
+    degree: list[float] = weighted_degree(
+        candidates, planned, radio_range_m, full_fraction
+    ).tolist()
+    return degree
+
+
 def bs_hops(points: Sequence[Vec2], bs_position: Vec2, radio_range_m: float) -> list[int | None]:
     """Hop count to the BS of each point over the unit-disk graph of the BS and ``points``
     (None: not in the BS's component). Breadth first, one vectorised level at a time."""

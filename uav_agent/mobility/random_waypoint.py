@@ -41,6 +41,7 @@ class RandomWaypointParams:
     avoidance_lookahead_s: float = 1.0
     avoidance_away_m: float = 60.0
     avoidance_forward_m: float = 60.0
+    avoidance_push_away: bool = False
 
     @property
     def avoidance(self) -> AvoidanceParams:
@@ -51,6 +52,7 @@ class RandomWaypointParams:
             lookahead_s=self.avoidance_lookahead_s,
             away_m=self.avoidance_away_m,
             forward_m=self.avoidance_forward_m,
+            push_away=self.avoidance_push_away,
         )
 
 

@@ -180,9 +180,14 @@ class Decision:
     avoided_node: int | None = None
 
 
-def waypoint_reached(own: OwnState, waypoint: Vec2, acceptance_m: float, pass_m: float) -> bool:
+def waypoint_reached(
+    own: OwnState, waypoint: Vec2, acceptance_m: float, pass_m: float, lookahead_s: float = 0.0
+) -> bool:
     """Whether the UAV is done with ``waypoint``: within ``acceptance_m`` of it, or within
-    ``pass_m`` of it with the waypoint behind (the plane flew past it).
+    ``pass_m`` of it with the waypoint behind (the plane flew past it), or (``lookahead_s`` >
+    0) with its position ``lookahead_s`` ahead on its velocity within ``acceptance_m``: BS-CAP's
+    published code replans from the position a step ahead, so the next candidates are often
+    taken from the cell before the waypoint's.
 
     The second rule exists because a fixed wing at its bank limit cannot always pass within
     50 m of a waypoint two cells away at +-90 degrees (at 40 m/s and 45 degrees of bank the
@@ -194,4 +199,9 @@ def waypoint_reached(own: OwnState, waypoint: Vec2, acceptance_m: float, pass_m:
     if d <= acceptance_m:
         return True
     ve, vn = own.velocity
+    if (
+        lookahead_s > 0.0
+        and math.hypot(de - ve * lookahead_s, dn - vn * lookahead_s) <= acceptance_m
+    ):
+        return True
     return d <= pass_m and de * ve + dn * vn < 0.0
