@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import subprocess
 import threading
 import time
@@ -27,8 +28,15 @@ class RunWatcher:
 
     def __init__(self, argv: list[str], *, new_session: bool = False) -> None:
         # new_session: a signal sent to the run goes to the ground station alone.
+        # SIGINT back to its default in the child: a suite started as a background job of a
+        # non-interactive shell inherits SIGINT ignored, and Python then never raises
+        # KeyboardInterrupt, so a Ctrl-C test would see the run carry on to its end.
         self.proc = subprocess.Popen(
-            argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=new_session
+            argv,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            start_new_session=new_session,
+            preexec_fn=_default_sigint,
         )
         self._err = bytearray()
         self._lock = threading.Lock()
@@ -82,6 +90,10 @@ class RunWatcher:
 
 
 _CLOCK = re.compile(r"t=(\d+)s ")
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def pid_of(marker: str, *fragments: str) -> int | None:
