@@ -20,7 +20,7 @@ from uav_agent.mesh.packet_types import WireFormatError
 from uav_agent.mesh.pheromone_map import PheromoneMapShare, WidePheromoneMapShare
 from uav_agent.mobility.bscap import BscapParams
 from uav_agent.mobility.collision import AvoidanceParams, avoidance_waypoint
-from uav_agent.mobility.connectivity import oracle_weighted_degree, weighted_degree
+from uav_agent.mobility.connectivity import oracle_degree_and_bs_connected, weighted_degree
 from uav_agent.mobility.grid import Grid
 from uav_agent.mobility.pheromone import PheromoneMap
 from uav_agent.mobility.records import NeighbourView, OracleView, OwnState, waypoint_reached
@@ -83,7 +83,8 @@ def test_oracle_degree_counts_every_next_waypoint_and_the_bs() -> None:
     cand = [(3000.0, 1000.0)]
     # Node 1 at 300 m: weight 1. Node 2 at 900 m: 2.5 (1 - 0.9) = 0.25. The BS at 800 m:
     # 2.5 (1 - 0.8) = 0.5. The deciding UAV's own entry (node 0) is left out.
-    deg = oracle_weighted_degree(cand, 0, view, bs, 1000.0)
+    deg, connected = oracle_degree_and_bs_connected(cand, 0, view, bs, 1000.0)
+    assert connected == [True]
     assert deg == pytest.approx([1.75])
     assert weighted_degree(cand, [(3000.0, 700.0), (3000.0, 1900.0)], 1000.0)[0] == pytest.approx(
         1.25

@@ -47,8 +47,7 @@ from uav_agent.mobility.connectivity import (
     alpha_weight,
     degree_and_local_bs_connected,
     distributed_bs_connected,
-    oracle_bs_connected,
-    oracle_weighted_degree,
+    oracle_degree_and_bs_connected,
 )
 from uav_agent.mobility.grid import Cell, Grid, Vec2
 from uav_agent.mobility.pheromone import BoolGrid, PheromoneMap
@@ -342,17 +341,13 @@ def choose_forward_candidate(
     points = [grid.cell_centre(*c) for c in cells]
     p = pheromone.smoothed_at(cells, mask)
     rule = params.connectivity
-    deg, local = degree_and_local_bs_connected(
-        points,
-        others,
-        params.bs_position,
-        params.radio_range_m,
-        params.degree_full_weight_fraction,
-    )
-    if rule is BsConnectivity.ORACLE and oracle is not None:
+    connected: list[bool]
+    if rule is BsConnectivity.ORACLE:
+        if oracle is None:
+            raise ValueError("choose_forward_candidate: oracle_connectivity needs an OracleView")
         # The published rule reads every UAV's next waypoint and the BS, from everybody's
         # last Hello (the authors' channel is global): degree on the same global view.
-        deg = oracle_weighted_degree(
+        deg, connected = oracle_degree_and_bs_connected(
             points,
             own.node_id,
             oracle,
@@ -360,25 +355,26 @@ def choose_forward_candidate(
             params.radio_range_m,
             params.degree_full_weight_fraction,
         )
-    alpha = [alpha_weight(d, params.beta) for d in deg]
-    score = [a * (1.0 - pk) for a, pk in zip(alpha, p, strict=True)]  # alpha * (1 - p)
-    connected: list[bool]
-    if rule is BsConnectivity.ORACLE:
-        if oracle is None:
-            raise ValueError("choose_forward_candidate: oracle_connectivity needs an OracleView")
-        connected = oracle_bs_connected(
-            points, own.node_id, oracle, params.bs_position, params.radio_range_m
-        ).tolist()
-    elif rule is BsConnectivity.DISTRIBUTED:
-        connected = distributed_bs_connected(
+    else:
+        deg, local = degree_and_local_bs_connected(
             points,
             others,
             params.bs_position,
             params.radio_range_m,
-            params.planned_range_fraction,
-        ).tolist()
-    else:
-        connected = local
+            params.degree_full_weight_fraction,
+        )
+        if rule is BsConnectivity.DISTRIBUTED:
+            connected = distributed_bs_connected(
+                points,
+                others,
+                params.bs_position,
+                params.radio_range_m,
+                params.planned_range_fraction,
+            ).tolist()
+        else:
+            connected = local
+    alpha = [alpha_weight(d, params.beta) for d in deg]
+    score = [a * (1.0 - pk) for a, pk in zip(alpha, p, strict=True)]  # alpha * (1 - p)
     records = tuple(
         CandidateScore(
             sector=s,

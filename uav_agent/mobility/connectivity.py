@@ -147,6 +147,21 @@ def degree_and_local_bs_connected(
     return deg, connected
 
 
+def _oracle_others(oracle: OracleView, own_id: int) -> list[Vec2]:
+    """Every other UAV's next waypoint, in node order (the deciding UAV's own is left out)."""
+    return [p for node, p in sorted(oracle.next_waypoints.items()) if node != own_id]
+
+
+def _in_bs_component(
+    candidates: Sequence[Vec2], others: Sequence[Vec2], bs_position: Vec2, radio_range_m: float
+) -> NDArray[np.bool_]:
+    hops = bs_hops(others, bs_position, radio_range_m)
+    component = [bs_position, *(p for p, h in zip(others, hops, strict=True) if h is not None)]
+    return np.asarray(
+        np.any(_distances(candidates, component) <= radio_range_m, axis=1), dtype=np.bool_
+    )
+
+
 def oracle_bs_connected(
     candidates: Sequence[Vec2],
     own_id: int,
@@ -160,30 +175,30 @@ def oracle_bs_connected(
     BS's connected component, and calls a candidate connected if it lies within R of any
     member of that component (the BS included).
     """
-    others = [p for node, p in sorted(oracle.next_waypoints.items()) if node != own_id]
-    hops = bs_hops(others, bs_position, radio_range_m)
-    component = [bs_position, *(p for p, h in zip(others, hops, strict=True) if h is not None)]
-    return np.asarray(
-        np.any(_distances(candidates, component) <= radio_range_m, axis=1), dtype=np.bool_
-    )
+    return _in_bs_component(candidates, _oracle_others(oracle, own_id), bs_position, radio_range_m)
 
 
-def oracle_weighted_degree(
+def oracle_degree_and_bs_connected(
     candidates: Sequence[Vec2],
     own_id: int,
     oracle: OracleView,
     bs_position: Vec2,
     radio_range_m: float,
     full_fraction: float = 0.6,
-) -> list[float]:
-    """ORACLE rule's degree: ``weighted_degree`` over every other UAV's next waypoint and the
-    BS, as the BS-CAP authors' code computes it (their Hello channel reaches everybody)."""
-    planned = [p for node, p in sorted(oracle.next_waypoints.items()) if node != own_id]
-    planned.append(bs_position)
+) -> tuple[list[float], list[bool]]:
+    """The ORACLE rule's degree and :func:`oracle_bs_connected` at each candidate, as lists,
+    from one pass over the oracle's view. The degree is ``weighted_degree`` over every other
+    UAV's next waypoint and the BS, as the BS-CAP authors' code computes it (their Hello
+    channel reaches everybody)."""
+    others = _oracle_others(oracle, own_id)
+    planned = [*others, bs_position]
     degree: list[float] = weighted_degree(
         candidates, planned, radio_range_m, full_fraction
     ).tolist()
-    return degree
+    connected: list[bool] = _in_bs_component(
+        candidates, others, bs_position, radio_range_m
+    ).tolist()
+    return degree, connected
 
 
 def bs_hops(points: Sequence[Vec2], bs_position: Vec2, radio_range_m: float) -> list[int | None]:
