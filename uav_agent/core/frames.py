@@ -22,7 +22,14 @@ from uav_agent.mesh.packet_types import (
 )
 from uav_agent.mesh.pheromone_map import PheromoneMapShare, WidePheromoneMapShare
 from uav_agent.mesh.routing_packets import CONTROL_DECODERS, ControlPacket
-from uav_agent.mobility.pheromone import PheromoneMap, dequantise, dequantised_patch, quantise
+from uav_agent.mobility.pheromone import (
+    PheromoneMap,
+    dequantise,
+    dequantise_bits,
+    dequantised_patch,
+    quantise,
+    quantise_bits,
+)
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +91,7 @@ def merge_heard(
         # The same Hello reaches every receiver: its values are looked up once (memoised).
         pheromone.merge_dequantised(packet.patch_centre_cell, dequantised_patch(packet.patch))
     elif whole_map and isinstance(packet, WidePheromoneMapShare):
-        pheromone.merge_map(packet.values)
+        pheromone.merge_map(dequantise_bits(packet.codes, packet.bits))
     elif whole_map:
         pheromone.merge_map(dequantise(packet.codes))
     else:
@@ -96,5 +103,5 @@ def map_share(node_id: int, now: float, pheromone: PheromoneMap, bits: int = 6) 
     the wide share's 8 or 16 bits (type 11)."""
     if bits == 6:
         return PheromoneMapShare(node_id, now, quantise(pheromone.values)).encode()
-    codes = WidePheromoneMapShare.quantise(pheromone.values, bits)
+    codes = quantise_bits(pheromone.values, bits)
     return WidePheromoneMapShare(node_id, now, bits, codes).encode()

@@ -168,16 +168,3 @@ class WidePheromoneMapShare:
         dtype = ">u1" if bits == 8 else ">u2"
         raw = np.frombuffer(body, dtype=dtype, offset=_WIDE_FIXED.size).reshape(ny, nx)
         return cls(node_id, ms / 1000.0, bits, raw.astype(np.uint16))
-
-    @property
-    def values(self) -> NDArray[np.float64]:
-        """The map's values, ``code / (2^bits - 1)``."""
-        return np.asarray(self.codes, dtype=np.float64) / float((1 << self.bits) - 1)
-
-    @staticmethod
-    def quantise(values: NDArray[np.floating], bits: int) -> NDArray[np.uint16]:
-        """``floor(v * (2^bits - 1))`` of ``v`` clipped to [0, 1]: floor, so an echoed value
-        never exceeds what its sender held (see :func:`uav_agent.mobility.pheromone.quantise`)."""
-        top = float((1 << bits) - 1)
-        v = np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0)
-        return np.floor(v * top + 1e-9).astype(np.uint16)

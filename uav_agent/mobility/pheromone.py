@@ -68,6 +68,18 @@ def dequantise(codes: NDArray[np.integer]) -> FloatGrid:
     return np.asarray(codes, dtype=np.float64) / QUANT_LEVELS
 
 
+def quantise_bits(values: NDArray[np.floating], bits: int) -> NDArray[np.uint16]:
+    """:func:`quantise` at ``bits`` bits (up to 16): ``floor(v * (2^bits - 1))`` of ``v``
+    clipped to ``[0, 1]``, floored for the same reason."""
+    v = np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0)
+    return np.floor(v * float((1 << bits) - 1) + _QUANT_EPS).astype(np.uint16)
+
+
+def dequantise_bits(codes: NDArray[np.integer], bits: int) -> FloatGrid:
+    """Values for ``bits``-bit codes (``code / (2^bits - 1)``)."""
+    return np.asarray(codes, dtype=np.float64) / float((1 << bits) - 1)
+
+
 @lru_cache(maxsize=1024)
 def dequantised_patch(codes: tuple[int, ...]) -> FloatGrid:
     """The values of a Hello's 25 patch codes as a read-only 5 x 5 array (``[dy + 2, dx + 2]``).
