@@ -24,6 +24,8 @@ __all__ = [
     "NODE_DEGREE",
     "OTHER_PACKET_TYPE",
     "PDR",
+    "RELAYS_MEAN",
+    "RELAYS_USED",
     "ROUTE_BREAKS",
     "ROUTE_LENGTH",
     "ROUTE_SWITCHES",
@@ -61,6 +63,8 @@ DELAY_P95 = "delay_p95"
 ROUTE_SWITCHES = "route_switches"
 DISCOVERIES = "discoveries"
 FLOWS = "flows"
+RELAYS_USED = "relays_used"
+RELAYS_MEAN = "relays_mean"
 
 CONTROL_PACKET_TYPES: tuple[str, ...] = (
     "hello",
@@ -129,6 +133,8 @@ ROUTING_METRICS: tuple[MetricInfo, ...] = (
     MetricInfo(ROUTE_SWITCHES, "switches/flow", "route_switch records in the window per flow"),
     MetricInfo(DISCOVERIES, "discoveries/flow", "new discoveries (RREQ attempt 0) in the window"),
     MetricInfo(FLOWS, "flows", "flows (target UAVs streaming) started by the end of the window"),
+    MetricInfo(RELAYS_USED, "UAVs", "UAVs that held a relay role in the window (Relay)"),
+    MetricInfo(RELAYS_MEAN, "UAVs", "mean number of UAVs holding a relay role over the window"),
     *(
         MetricInfo(control_overhead_name(t), "B/s/node", f"control overhead of {t} packets")
         for t in CONTROL_PACKET_TYPES

@@ -176,6 +176,7 @@ def routing_metrics(
         rows.append(_flow_row(flow_id, starts[flow_id], flow_records, timeline, ledger, win))
 
     scalars = _flow_scalars(rows, timelines, ledger)
+    scalars.update(_relay_scalars(records, win.start_s, observed_end, failed))
     scalars.update(_overhead(control_bytes, observed_end - win.start_s, n_nodes))
     return RoutingSeedResult(scalars=scalars, flows=rows)
 
@@ -342,6 +343,49 @@ def _flow_scalars(
         names.ROUTE_SWITCHES: _mean([float(r.route_switches) for r in rows]),
         names.DISCOVERIES: _mean([float(r.discoveries) for r in rows]),
         names.FLOWS: float(len(rows)),
+    }
+
+
+def _relay_scalars(
+    records: Sequence[Record], start_s: float, end_s: float, failures: Mapping[int, float]
+) -> dict[str, float]:
+    """Relays used and relays on duty: a node is a relay while it holds the role for at least
+    one flow (``relay_on`` .. ``relay_off`` per flow), until it fails.
+
+    A relay taken off the search is the price Relay pays for its routes (the paper), so this
+    is what the scheme spends; it is 0 for schemes that never take the role.
+    """
+    flows_of: dict[int, set[int]] = {}
+    since: dict[int, float] = {}
+    duty_s: dict[int, float] = {}
+
+    def close(node: int, t: float) -> None:
+        lo = max(since.pop(node), start_s)
+        hi = min(t, end_s, failures.get(node, math.inf))
+        if hi > lo:
+            duty_s[node] = duty_s.get(node, 0.0) + (hi - lo)
+
+    for rec in sorted(records, key=lambda r: r.time_s):
+        if rec.kind not in ("relay_on", "relay_off"):
+            continue
+        flow = rec.details.get("flow")
+        if not isinstance(flow, int):
+            continue
+        held = flows_of.setdefault(rec.node_id, set())
+        if rec.kind == "relay_on":
+            if not held:
+                since[rec.node_id] = rec.time_s
+            held.add(flow)
+        elif flow in held:
+            held.discard(flow)
+            if not held:
+                close(rec.node_id, rec.time_s)
+    for node in sorted(since):
+        close(node, end_s)
+    span = end_s - start_s
+    return {
+        names.RELAYS_USED: float(len(duty_s)),
+        names.RELAYS_MEAN: math.fsum(duty_s.values()) / span if span > 0 else math.nan,
     }
 
 

@@ -71,6 +71,10 @@ def test_a_static_chain_delivers_the_flow_and_accounts_for_every_packet(scheme: 
     assert m["pdr"] > 90.0
     assert m["route_length"] == pytest.approx(2.0)
     assert m["route_breaks"] == 0
+    # UAV 2 forwards the RREP: under Relay it holds the role from then to the end.
+    assert m["relays_used"] == (1.0 if scheme == "relay" else 0.0)
+    if scheme == "relay":
+        assert 0.5 < m["relays_mean"] <= 1.0
 
 
 def test_two_flows_through_one_relay_at_3_5_mbps_lose_more_than_one_flow() -> None:

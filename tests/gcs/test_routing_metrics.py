@@ -247,3 +247,38 @@ def test_bad_inputs_are_refused() -> None:
         routing_metrics([], FakeLedger({}), {"rreq": -1}, WINDOW, 3, 200.0)
     with pytest.raises(ValueError, match="start_s < end_s"):
         routing_metrics([], FakeLedger({}), {}, (200.0, 100.0), 3, 200.0)
+
+
+def relay_records() -> list[Record]:
+    """Node 4 relays flows 5 and 9 (overlapping), node 7 relays flow 5 and then fails, node 8
+    relayed before the window only. Window 100-200."""
+    return [
+        *two_flows(),
+        rec(40.0, "relay_on", 8, flow=5, point=[0.0, 0.0], radius=50.0),
+        rec(90.0, "relay_off", 8, flow=5, point=[0.0, 0.0], reason="idle"),
+        rec(60.0, "relay_on", 4, flow=5, point=[1.0, 1.0], radius=50.0),
+        rec(140.0, "relay_on", 4, flow=9, point=[1.0, 1.0], radius=50.0),
+        rec(150.0, "relay_off", 4, flow=5, point=[1.0, 1.0], reason="relay_lost"),  # still 9
+        rec(180.0, "relay_off", 4, flow=9, point=[1.0, 1.0], reason="idle"),
+        rec(160.0, "relay_on", 7, flow=5, point=[2.0, 2.0], radius=50.0),  # on till it fails
+    ]
+
+
+def test_relays_used_and_on_duty_count_each_node_once_until_it_leaves_or_fails() -> None:
+    s = metrics(relay_records(), failures={7: 190.0}).scalars
+    assert s["relays_used"] == 2.0  # 4 and 7; 8 left before the window
+    # Node 4: 100-180 (two flows overlap, counted once) = 80 s; node 7: 160-190 = 30 s.
+    assert s["relays_mean"] == pytest.approx(110.0 / 100.0)
+
+
+def test_relays_on_duty_to_the_end_of_a_run_stopped_early() -> None:
+    s = metrics(relay_records(), end_time_s=170.0).scalars
+    # Node 4: 100-170; node 7: 160-170; over the 70 s reached.
+    assert s["relays_mean"] == pytest.approx(80.0 / 70.0)
+    assert s["relays_used"] == 2.0
+
+
+def test_no_relay_role_gives_zero_relays() -> None:
+    s = metrics().scalars
+    assert s["relays_used"] == 0.0
+    assert s["relays_mean"] == 0.0
