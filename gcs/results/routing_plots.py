@@ -32,7 +32,10 @@ from gcs.results.plots import PARTIAL_NOTE, png_bytes
 
 __all__ = [
     "MASK_ORIENTATIONS",
+    "RB_RU_PANELS",
     "SNAPSHOT_KEYS",
+    "BarPanel",
+    "metric_bars_figure",
     "pdr_vs_rate_figure",
     "pdr_vs_rate_png",
     "rb_ru_bars_figure",
@@ -46,6 +49,13 @@ SNAPSHOT_KEYS: tuple[str, ...] = ("t", "positions", "routes", "pipes", "masks", 
 MASK_ORIENTATIONS: tuple[str, ...] = ("east-west", "north-south")
 BS_ID = 0
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+
+BarPanel = tuple[str, str, bool]
+"""A bar panel: (metric, y axis label, whether the metric is a percentage: y axis 0-105)."""
+RB_RU_PANELS: tuple[BarPanel, ...] = (
+    ("route_breaks", "Rb (route breaks per flow)", False),
+    ("route_up_time", "Ru (%)", True),
+)
 
 
 def _title(text: str, partial: bool) -> str:
@@ -328,12 +338,21 @@ def rb_ru_bars_figure(points: Sequence[Mapping[str, Any]], title: str) -> Figure
 
     One group of bars per data rate (a single group when the grid has one rate).
     """
+    return metric_bars_figure(points, RB_RU_PANELS, title)
+
+
+def metric_bars_figure(
+    points: Sequence[Mapping[str, Any]], panels: Sequence[BarPanel], title: str
+) -> Figure:
+    """One panel per ``(metric, y label, is a percentage)``: a bar per scheme, 95 % CI.
+
+    One group of bars per data rate; a percentage panel's y axis runs 0-105.
+    """
     schemes, rates = _schemes_and_rates(points)
-    fig = Figure(figsize=(10.0, 4.5))
-    panels = (("route_breaks", "Rb (route breaks per flow)"), ("route_up_time", "Ru (%)"))
+    fig = Figure(figsize=(5.0 * len(panels), 4.5))
     width = 0.8 / max(1, len(schemes))
-    for col, (metric, label) in enumerate(panels):
-        ax = fig.add_subplot(1, 2, col + 1)
+    for col, (metric, label, percent) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), col + 1)
         drawn = False
         for k, scheme in enumerate(schemes):
             xs, ys, ci = [], [], []
@@ -357,7 +376,7 @@ def rb_ru_bars_figure(points: Sequence[Mapping[str, Any]], title: str) -> Figure
                 )  # fmt: skip
         ax.set_xticks(np.arange(len(rates)), [f"{r:g} Mbit/s" for r in rates])
         ax.set_ylabel(label)
-        if metric == "route_up_time":
+        if percent:
             ax.set_ylim(0.0, 105.0)
         ax.grid(True, axis="y", lw=0.3)
         if drawn:
