@@ -34,6 +34,7 @@ __all__ = [
     "MASK_ORIENTATIONS",
     "RB_RU_PANELS",
     "SNAPSHOT_KEYS",
+    "COLOURS",
     "BarPanel",
     "metric_bars_figure",
     "pdr_vs_rate_figure",
@@ -49,6 +50,8 @@ SNAPSHOT_KEYS: tuple[str, ...] = ("t", "positions", "routes", "pipes", "masks", 
 MASK_ORIENTATIONS: tuple[str, ...] = ("east-west", "north-south")
 BS_ID = 0
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+COLOURS = _COLOURS
+"""The k-th scheme's colour is ``COLOURS[k % len(COLOURS)]`` in every plot of schemes."""
 
 BarPanel = tuple[str, str, bool]
 """A bar panel: (metric, y axis label, whether the metric is a percentage: y axis 0-105)."""
