@@ -3,6 +3,7 @@
 gcs simulate SCENARIO.yaml --seeds 5 --out DIR [--set KEY=VALUE ...]
 gcs grid SCENARIO.yaml --schemes tc-pipe,pipe,aodv --rates 1,2,3.5 --seeds 5 --out DIR
 gcs run SCENARIO.yaml --out DIR [--seed N] (a multiprocess SITL run)
+gcs report DIR (a sweep's figures and report.md)
 """
 
 from __future__ import annotations
@@ -127,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     from gcs.sitl.command import add_run_parser
 
     add_run_parser(sub)
+    _add_report_parser(sub)
     return p
 
 
@@ -224,6 +226,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         from gcs.sitl.command import run_command
 
         return run_command(args, _overrides(args))
+    if args.command == "report":
+        return _report(args)
     parser.error(f"unknown command {args.command}")
     return 2
 
@@ -285,6 +289,53 @@ def _grid(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         f"status {outcome.status.value}"
     )
     return exit_code(outcome.status)
+
+
+REPORT_EPILOG = """\
+examples:
+  gcs report results/paper-quick
+  gcs --log-level INFO report results/paper
+
+reads (written by `gcs sweep`): DIR/manifest.json, DIR/runs.csv (every number) and
+DIR/runs/<KEY>/coverage.csv (coverage against time).
+writes: DIR/report/*.png, the paper's figures per setting (target set x UAVs x speed x
+failure fraction): PDR against data rate, route length / Rb / Ru bars, coverage against
+time, Cv / F bars, and the failure study; DIR/report.md embeds them with their tables
+(mean ± 95 % CI, n). A figure the sweep has no points for is skipped, with a line saying
+why. Figures: docs/report.md.
+
+exit status:
+  0    ok: report.md written
+  1    failed: the report could not be written (the reason in one line)
+  2    refused: DIR is not a sweep's results folder or a file in it is malformed (one
+       line naming the file, line and column); nothing written
+"""
+
+
+def _add_report_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    rep = sub.add_parser(
+        "report",
+        help="the paper's figures and report.md of a sweep's results folder",
+        description="Make the paper's figure set (PNGs in DIR/report/) and DIR/report.md "
+        "from the results folder of `gcs sweep`.",
+        epilog=REPORT_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    rep.add_argument("dir", type=Path, metavar="DIR", help="a sweep's results folder")
+
+
+def _report(args: argparse.Namespace) -> int:
+    from gcs.report import ReportError, make_report  # matplotlib: only when reporting
+
+    try:
+        path = make_report(args.dir)
+    except ReportError as exc:
+        return refuse(str(exc))
+    except OSError as exc:
+        print(f"gcs: error: {args.dir}: cannot write the report: {exc}", file=sys.stderr)
+        return 1
+    print(f"report: {path}")
+    return 0
 
 
 if __name__ == "__main__":

@@ -305,17 +305,21 @@ def load_sweep(root: Path) -> Sweep:
     """Read and validate a sweep's results folder; :class:`ReportError` on the first fault."""
     if not root.is_dir():
         raise ReportError(f"{root}: not a folder")
-    manifest = _load_manifest(root / MANIFEST_JSON)
-    rows = _read_rows(root / RUNS_CSV)
-    if not rows:
-        raise ReportError(f"{RUNS_CSV}: empty (no header line)")
-    metrics = _check_header(rows[0])
-    runs = [
-        _parse_run(i + 2, row, metrics, root)
-        for i, row in enumerate(rows[1:])
-        if row  # a blank line (a trailing one) carries no run
-    ]
-    _check_consistent(runs, manifest)
+    try:
+        manifest = _load_manifest(root / MANIFEST_JSON)
+        rows = _read_rows(root / RUNS_CSV)
+        if not rows:
+            raise ReportError(f"{RUNS_CSV}: empty (no header line)")
+        metrics = _check_header(rows[0])
+        runs = [
+            _parse_run(i + 2, row, metrics, root)
+            for i, row in enumerate(rows[1:])
+            if row  # a blank line (a trailing one) carries no run
+        ]
+        _check_consistent(runs, manifest)
+    except ReportError as exc:
+        # The messages name files relative to the folder; the caller's reader wants the path.
+        raise ReportError(f"{root}/{exc}") from None
     return Sweep(root=root, manifest=manifest, runs=tuple(runs), metric_names=metrics)
 
 

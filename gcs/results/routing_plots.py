@@ -31,10 +31,10 @@ from gcs.results.geometry import MapGeometry
 from gcs.results.plots import PARTIAL_NOTE, png_bytes
 
 __all__ = [
+    "COLOURS",
     "MASK_ORIENTATIONS",
     "RB_RU_PANELS",
     "SNAPSHOT_KEYS",
-    "COLOURS",
     "BarPanel",
     "metric_bars_figure",
     "pdr_vs_rate_figure",

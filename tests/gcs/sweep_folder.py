@@ -13,6 +13,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from gcs.report.load import FIXED_COLUMNS
 
@@ -72,7 +73,7 @@ def write_sweep(
 ) -> Path:
     """Write the folder; ``planned`` adds seeds (or points) with no result yet."""
     root.mkdir(parents=True, exist_ok=True)
-    points: dict[str, dict[str, object]] = {}
+    points: dict[str, dict[str, Any]] = {}
     for r in rows:
         p = points.setdefault(
             r.point_id(),
@@ -89,18 +90,13 @@ def write_sweep(
                 "seeds": [],
             },
         )
-        seeds = p["seeds"]
-        assert isinstance(seeds, list)
-        seeds.append(r.seed)
+        p["seeds"].append(r.seed)
     for point, seeds in (planned or {}).items():
-        entry = points.setdefault(point, {"point": point, "seeds": []})
-        have = entry["seeds"]
-        assert isinstance(have, list)
+        have = points.setdefault(point, {"point": point, "seeds": []})["seeds"]
         have.extend(s for s in seeds if s not in have)
     for p in points.values():
-        assert isinstance(p["seeds"], list)
         p["seeds"] = sorted(p["seeds"])
-    total = sum(len(p["seeds"]) for p in points.values())  # type: ignore[arg-type]
+    total = sum(len(p["seeds"]) for p in points.values())
     manifest = {
         "format_version": 1,
         "sweep": sweep,
