@@ -326,13 +326,14 @@ def _header(ctx: _Context, n_figures: int) -> list[str]:
     for r in runs:
         by_status[r.status] = by_status.get(r.status, 0) + 1
     missing = max(0, m.total_tasks - len(runs))
+    points = f"{len(m.points)} point" + ("" if len(m.points) == 1 else "s")
     statuses = ", ".join(f"{k} {v}" for k, v in sorted(by_status.items())) or "none"
     lines = [
         f"# Sweep report: {m.sweep}",
         "",
         f"- project version: {m.project_version or 'unknown'}",
-        f"- runs: {m.total_tasks} planned ({len(m.points)} points), {len(runs)} with a result "
-        f"({statuses}), {missing} without",
+        f"- runs: {m.total_tasks} planned ({points}), {len(runs)} with a result ({statuses}), "
+        f"{missing} without",
         f"- done (ok): {by_status.get(OK_STATUS, 0)}; failed: {by_status.get('failed', 0)}",
         f"- figures: {n_figures}, in `{REPORT_DIR}/`",
         "",
