@@ -22,6 +22,7 @@ from typing import Any
 from tqdm import tqdm
 
 from gcs.engine import EngineResult, run_seed
+from gcs.live.replay import REPLAY_FILE, FrameSink, ReplayRecorder, write_replay
 from gcs.results import write_results
 from gcs.results.atomic import atomic_write_text
 from gcs.results.status import Reason, RunStatus, run_status
@@ -50,21 +51,32 @@ def _init_worker(q: Any) -> None:
     _progress_queue = q
 
 
-def _run_reporting(scenario: Scenario, seed: int, sink: Callable[[float], object]) -> EngineResult:
-    """Run one seed, telling ``sink`` how many simulated seconds passed since last told."""
+def _run_reporting(
+    scenario: Scenario,
+    seed: int,
+    sink: Callable[[float], object],
+    record: bool = False,
+    live: FrameSink | None = None,
+) -> EngineResult:
+    """Run one seed, telling ``sink`` how many simulated seconds passed since last told;
+    with ``record``, keep its replay (``live`` also gets every frame as it is made)."""
     last = [0.0]
 
     def report(t: float) -> None:
         sink(t - last[0])
         last[0] = t
 
-    result = run_seed(scenario, seed, progress=report)
+    recorder = ReplayRecorder(scenario, seed, live) if record or live is not None else None
+    observer = None if recorder is None else recorder.observe
+    result = run_seed(scenario, seed, progress=report, observer=observer)
     report(result.sim_time_s)
+    if recorder is not None:
+        result.replay = recorder.to_bytes()
     return result
 
 
-def _worker(scenario: Scenario, seed: int) -> EngineResult:
-    return _run_reporting(scenario, seed, _progress_queue.put)
+def _worker(scenario: Scenario, seed: int, record: bool = False) -> EngineResult:
+    return _run_reporting(scenario, seed, _progress_queue.put, record)
 
 
 def seeds_for(scenario: Scenario, count: int, first: int | None = None) -> list[int]:
@@ -79,8 +91,13 @@ def simulate(
     *,
     jobs: int | None = None,
     show_progress: bool = True,
+    replay: bool = True,
+    live: FrameSink | None = None,
 ) -> SimulateOutcome:
-    """Run every seed, write the results folder, return what was run."""
+    """Run every seed, write the results folder, return what was run.
+
+    ``replay``: record the first seed's replay (``replay.jsonl.gz``, docs/live.md); ``live``
+    gets that seed's frames as they are made (``gcs simulate --live``)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out_dir / "scenario.yaml", dump_scenario_yaml(scenario))
     total = scenario.run.duration_s * len(seeds)
@@ -101,8 +118,15 @@ def simulate(
     try:
         if jobs == 1:
             for seed in seeds:
+                first = seed == seeds[0]
                 try:
-                    r = _run_reporting(scenario, seed, bar.update)
+                    r = _run_reporting(
+                        scenario,
+                        seed,
+                        bar.update,
+                        record=replay and first,
+                        live=live if first else None,
+                    )
                 except Exception as err:  # one seed's bug must not lose the others' results
                     errors[seed] = _error_line(err)
                     log.error(
@@ -117,7 +141,7 @@ def simulate(
                     interrupted = True
                     break
         else:
-            interrupted = _run_pool(scenario, seeds, jobs, bar, results, errors)
+            interrupted = _run_pool(scenario, seeds, jobs, bar, results, errors, replay)
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -164,6 +188,7 @@ def _run_pool(
     bar: Any,
     results: dict[int, EngineResult],
     errors: dict[int, str],
+    replay: bool = False,
 ) -> bool:
     ctx = mp.get_context()
     q = ctx.Queue()
@@ -172,7 +197,8 @@ def _run_pool(
         max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(q,)
     ) as pool:
         futures: dict[Future[EngineResult], int] = {
-            pool.submit(_worker, scenario, seed): seed for seed in seeds
+            pool.submit(_worker, scenario, seed, replay and seed == seeds[0]): seed
+            for seed in seeds
         }
         pending = set(futures)
         while pending:
@@ -255,3 +281,6 @@ def write_run(
                 )
             )
     atomic_write_text(out_dir / "events.jsonl", "\n".join(lines) + ("\n" if lines else ""))
+    # The first seed's replay, next to the route map of the same seed.
+    if results and results[0].replay is not None:
+        write_replay(out_dir / REPLAY_FILE, results[0].replay)

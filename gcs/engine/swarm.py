@@ -55,6 +55,8 @@ from uav_agent.radio.ledger import IN_FLIGHT, PacketLedger
 log = logging.getLogger(__name__)
 
 Progress = Callable[[float], None]
+Observer = Callable[["SwarmEngine", float], None]
+"""Called at every metrics sample (and at t = 0) with the engine; it must only read."""
 Script = Callable[[float], tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]
 
 
@@ -83,6 +85,8 @@ class EngineResult:
     snapshot: dict[str, Any] | None = None
     """The map snapshot of the active routes, pipes and masks (see docs/results.md)."""
     ledger: PacketLedger | None = None
+    replay: bytes | None = None
+    """The replay file's bytes when the run was recorded (``gcs.live.replay``)."""
 
 
 class SwarmEngine:
@@ -95,8 +99,10 @@ class SwarmEngine:
         *,
         options: EngineOptions | None = None,
         agent_params: AgentParams | None = None,
+        observer: Observer | None = None,
     ) -> None:
         self.scenario = scenario
+        self.observer = observer
         self.seed = seed
         self.options = options or EngineOptions()
         s = scenario
@@ -188,6 +194,8 @@ class SwarmEngine:
                 0.0, self._uav_positions(), self.alive[1:].copy(), self._searching()
             )
             self._mac_done = 0
+            if self.observer is not None:
+                self.observer(self, 0.0)
         try:
             # Resumable: run(until=a) then run(until=b) is the same as run(until=b).
             for k in range(fleet.steps + 1, steps + 1):
@@ -216,6 +224,8 @@ class SwarmEngine:
                         t, self._uav_positions(), self.alive[1:].copy(), self._searching()
                     )
                     self._maybe_snapshot(t)
+                    if self.observer is not None:
+                        self.observer(self, t)
                 if progress is not None and k % progress_every == 0:
                     progress(t)
         except KeyboardInterrupt:
