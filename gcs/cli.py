@@ -4,6 +4,7 @@ gcs simulate SCENARIO.yaml --seeds 5 --out DIR [--set KEY=VALUE ...]
 gcs grid SCENARIO.yaml --schemes tc-pipe,pipe,aodv --rates 1,2,3.5 --seeds 5 --out DIR
 gcs run SCENARIO.yaml --out DIR [--seed N] (a multiprocess SITL run)
 gcs report DIR (a sweep's figures and report.md)
+gcs view DIR [--port N] (a results folder's replay on a map in the browser)
 """
 
 from __future__ import annotations
@@ -124,6 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--jobs", type=int, default=None, help="seeds run in parallel (default: one per core)"
     )
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    from gcs.live.command import add_live_options, add_view_parser
+
+    add_live_options(sim)
+    add_view_parser(sub)
     _add_grid_parser(sub)
     from gcs.sitl.command import add_run_parser
 
@@ -207,18 +212,33 @@ def main(argv: Sequence[str] | None = None) -> int:
             prepare_out_dir(out)
         except OutDirError as exc:
             return refuse(f"--out: {exc}")
+        seeds = seeds_for(scenario, args.seeds, args.seed)
+        live = None
+        if args.live:
+            from gcs.live.command import start_live
+
+            if args.seeds != 1:
+                return refuse(f"--live shows one seed: drop --seeds {args.seeds}")
+            started = start_live(args.live_port, args.live_wait, scenario.swarm.uavs, seeds[0])
+            if isinstance(started, str):
+                return refuse(started)
+            live = started
         outcome = simulate(
             scenario,
-            seeds_for(scenario, args.seeds, args.seed),
+            seeds,
             out,
             jobs=args.jobs,
             show_progress=not args.quiet,
+            live=None if live is None else live.sink,
         )
         state = "PARTIAL results" if outcome.partial else "results"
         print(
             f"{state} of {len(outcome.results)} seed(s) in {outcome.out_dir}: "
-            f"status {outcome.status.value}"
+            f"status {outcome.status.value}",
+            flush=True,
         )
+        if live is not None:
+            live.finish(outcome.status.value, outcome.out_dir)
         return exit_code(outcome.status)
     if args.command == "grid":
         return _grid(parser, args)
@@ -228,6 +248,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return run_command(args, _overrides(args))
     if args.command == "report":
         return _report(args)
+    if args.command == "view":
+        from gcs.live.command import view_command
+
+        return view_command(args)
     parser.error(f"unknown command {args.command}")
     return 2
 

@@ -17,43 +17,24 @@ from gcs.live.replay import (
     encode_replay,
     read_replay,
 )
-from gcs.simulate import simulate
+from tests.gcs.live.conftest import FLOW, SMOKE
 from uav_agent.config import load_scenario
 
-SMOKE = Path(__file__).resolve().parents[3] / "scenarios" / "smoke.yaml"
-FLOW = [
-    "swarm.uavs=6",
-    "targets.positions_m=[[3000,800]]",  # 600 m from the BS: found, and a flow, within 150 s
-    "run.duration_s=150",
-    "run.metrics_start_s=50",
-    "run.metrics_end_s=150",
-    "failures.window_start_s=50",
-    "failures.window_end_s=150",
-]
 
-
-@pytest.fixture(scope="module")
-def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("run")
-    scenario = load_scenario(SMOKE, FLOW)
-    simulate(scenario, [1], out, jobs=1, show_progress=False)
-    return out
-
-
-def test_engine_run_writes_a_replay_that_reads_back(run_dir: Path) -> None:
-    replay = read_replay(run_dir / REPLAY_FILE)
+def test_engine_run_writes_a_replay_that_reads_back(flow_run: Path) -> None:
+    replay = read_replay(flow_run / REPLAY_FILE)
     h = replay.header
     assert h["format"] == FORMAT and h["version"] == VERSION
     assert h["n_uavs"] == 6 and h["targets"] == [[3000.0, 800.0]]
     # t = 0 and one frame a simulated second.
     assert [f["t"] for f in replay.frames] == [float(k) for k in range(151)]
     assert all(len(f["pos"]) == 6 and len(f["role"]) == 6 for f in replay.frames)
-    events = json.loads((run_dir / "metrics.json").read_text())
+    events = json.loads((flow_run / "metrics.json").read_text())
     assert events["status"] == "ok"
     # The route the run's records report is the route the frames hold.
     ups = [
         json.loads(line)
-        for line in (run_dir / "events.jsonl").read_text().splitlines()
+        for line in (flow_run / "events.jsonl").read_text().splitlines()
         if '"route_up"' in line
     ]
     assert ups, "the flow setting must bring a route up"

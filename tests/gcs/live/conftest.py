@@ -1,0 +1,100 @@
+"""Shared by the live-map tests: a short real engine run with a flow, and headless Chromium."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gcs.simulate import simulate
+from uav_agent.config import load_scenario
+
+SMOKE = Path(__file__).resolve().parents[3] / "scenarios" / "smoke.yaml"
+FLOW = [
+    "swarm.uavs=6",
+    "targets.positions_m=[[3000,800]]",  # 600 m from the BS: found, and a flow, within 150 s
+    "run.duration_s=150",
+    "run.metrics_start_s=50",
+    "run.metrics_end_s=150",
+    "failures.window_start_s=50",
+    "failures.window_end_s=150",
+]
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+WAIT_MS = 120_000
+"""Generous: the machine is shared; the tests wait for conditions, never for a duration."""
+
+
+@pytest.fixture(scope="session")
+def flow_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The results folder of a 150 s smoke run in which a route comes up."""
+    out = tmp_path_factory.mktemp("flow-run")
+    simulate(load_scenario(SMOKE, FLOW), [1], out, jobs=1, show_progress=False)
+    return out
+
+
+@pytest.fixture
+def page(tmp_path: Path) -> Iterator[Any]:
+    """A page of a fresh headless Chromium (Debian's), driven by Playwright."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        context = p.chromium.launch_persistent_context(
+            str(tmp_path / "chromium-profile"),
+            executable_path=CHROMIUM,
+            args=CHROMIUM_ARGS,
+            headless=True,
+            viewport={"width": 1150, "height": 800},
+        )
+        try:
+            yield context.new_page()
+        finally:
+            context.close()
+
+
+def gcs_process(*args: str) -> subprocess.Popen[str]:
+    """``gcs ARGS`` as a real subprocess (this checkout's code first on the path)."""
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parents[3])
+    env["PYTHONPATH"] = os.pathsep.join([root, env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+
+
+def stop(proc: subprocess.Popen[str]) -> None:
+    """Ctrl-C, then a kill if it does not go."""
+    if proc.poll() is None:
+        proc.send_signal(2)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def keep_shot(path: Path) -> None:
+    """Also copy a screenshot to ``$GCS_LIVE_SHOTS`` when set (for a person to look at)."""
+    where = os.environ.get("GCS_LIVE_SHOTS")
+    if where:
+        Path(where).mkdir(parents=True, exist_ok=True)
+        shutil.copy(path, Path(where) / path.name)
