@@ -23,9 +23,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from gcs.metrics.coverage import cells_of
 from uav_agent.config import Scenario
 from uav_agent.core.agent import Role
 from uav_agent.core.route_map import route_map_part
@@ -108,28 +105,37 @@ class ReplayRecorder:
         }
         self.frames: list[dict[str, Any]] = []
         self._sink = sink
-        self._covered: np.ndarray[Any, np.dtype[np.bool_]] | None = None
+        self._covered: bytearray | None = None
         self._records_seen = 0
         if sink is not None:
             sink(self.header)
 
     def observe(self, engine: SwarmEngine, t: float) -> None:
         """One frame of ``engine`` at sample instant ``t`` (reads only)."""
-        n = engine.n
         fleet = engine.fleet
         grid = engine.params.grid
+        nx, ny, cell = grid.nx, grid.ny, grid.cell_m
         if self._covered is None:
-            self._covered = np.zeros(grid.nx * grid.ny, dtype=np.bool_)
+            self._covered = bytearray(nx * ny)
+        covered = self._covered
         alive = engine.alive[1:].tolist()
-        pos = np.column_stack([fleet.east, fleet.north])
+        east = fleet.east.tolist()
+        north = fleet.north.tolist()
         roles = "".join(
             ROLE_CODES.get(a.role, "s") if alive[i] else FAILED for i, a in enumerate(engine.agents)
         )
-        searching = np.fromiter((c == "s" for c in roles), np.bool_, n)
-        cells = cells_of(grid, pos[searching]) if searching.any() else np.zeros(0, np.int64)
-        cells = cells[cells >= 0]
-        fresh = np.unique(cells[~self._covered[cells]])
-        self._covered[fresh] = True
+        # Plain Python over a few dozen UAVs beats numpy's per-call overhead here. Cells as
+        # gcs.metrics.coverage.cells_of: floor(position / cell), off the map skipped.
+        fresh: list[int] = []
+        width, height = nx * cell, ny * cell
+        for i, code in enumerate(roles):
+            e, n = east[i], north[i]
+            if code == "s" and 0.0 <= e < width and 0.0 <= n < height:
+                k = math.floor(n / cell) * nx + math.floor(e / cell)
+                if not covered[k]:
+                    covered[k] = 1
+                    fresh.append(k)
+        fresh.sort()
         routes: dict[str, list[int]] = {}
         pipes: dict[str, list[int]] = {}
         masks: list[dict[str, Any]] = []
@@ -154,16 +160,15 @@ class ReplayRecorder:
         for node in engine.nodes:
             generated += node.radio.counters.get("data_packets_generated", 0)
             delivered += node.radio.counters.get("data_packets_delivered", 0)
-        heading = np.degrees(fleet.heading) % 360.0
         frame: dict[str, Any] = {
             "t": round(float(t), 3),
-            "pos": np.round(pos, 1).tolist(),
-            "hdg": np.round(heading).astype(np.int64).tolist(),
+            "pos": [[round(e, 1), round(n, 1)] for e, n in zip(east, north, strict=True)],
+            "hdg": [round(math.degrees(h)) % 360 for h in fleet.heading.tolist()],
             "role": roles,
             "routes": routes,
             "pipes": pipes,
             "masks": masks,
-            "cov": fresh.tolist(),
+            "cov": fresh,
             "ev": events,
             "gen": generated,
             "dlv": delivered,

@@ -6,8 +6,10 @@ the page opens the ``/ws`` websocket; a run puts its header and frames into a
 seconds and fans out to the pages. The run never waits for the server, and the server
 never waits for a page: each page has its own small drop-oldest backlog, and a page that
 fell behind gets a ``sync`` message (the latest frame and every cell covered so far)
-before the frames after it. Messages (JSON): ``{"type": "header" | "frame" | "sync" |
-"end", ...}`` (docs/live.md).
+before the messages after it. What one drain brought goes out as one ``batch`` message, so
+the cost per page does not grow with the run's speed. Messages (JSON): ``{"type": "batch",
+"items": [[kind, payload], ...]}`` with kind ``header``, ``frame`` or ``end``, and ``{"type":
+"sync", ...}`` (docs/live.md).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import asyncio
 import json
 import logging
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,8 +38,8 @@ STATIC_DIR = Path(__file__).resolve().parent / "static"
 LiveMessage = tuple[str, dict[str, Any]]
 """What a run queues: ``("header", header)``, ``("frame", frame)`` or ``("end", info)``."""
 
-CLIENT_BACKLOG = 32
-"""Messages a page may lag behind before its oldest are dropped (it then gets a sync)."""
+CLIENT_BACKLOG = 16
+"""Batches a page may lag behind before its oldest are dropped (it then gets a sync)."""
 
 
 class ServerError(RuntimeError):
@@ -61,7 +64,7 @@ class MapServer:
         replay_json: bytes | None = None,
         feed: FrameQueue[LiveMessage] | None = None,
         port: int = 0,
-        poll_s: float = 0.1,
+        poll_s: float = 0.2,
     ) -> None:
         if (replay_json is None) == (feed is None):
             raise ValueError("MapServer: give exactly one of replay_json and feed")
@@ -74,7 +77,9 @@ class MapServer:
         self.connected = threading.Event()
         """Set when the first page opens the websocket (``--live-wait``)."""
         self.page_drops = 0
-        """Messages dropped from pages' backlogs, over all pages."""
+        """Batches dropped from pages' backlogs, over all pages."""
+        self.cpu_s = 0.0
+        """The server thread's CPU time, seconds (known once it stopped)."""
         self._ready = threading.Event()
         self._error = ""
         self._thread: threading.Thread | None = None
@@ -123,6 +128,8 @@ class MapServer:
         finally:
             self._ready.set()
             loop.close()
+            self.cpu_s = time.thread_time()
+            log.info("live map server: %.3f s of CPU", self.cpu_s)
 
     def _app(self) -> web.Application:
         app = web.Application()
@@ -175,11 +182,13 @@ class MapServer:
         """Drain the run's queue into the pages' backlogs, every ``poll_s`` seconds."""
         assert self._feed is not None
         while True:
-            for kind, payload in self._feed.take_all():
-                self._absorb(kind, payload)
+            items = [(k, p) for k, p in self._feed.take_all() if self._absorb(k, p)]
+            if items:
+                self._fan_out(json.dumps({"type": "batch", "items": items}, separators=(",", ":")))
             await asyncio.sleep(self._poll_s)
 
-    def _absorb(self, kind: str, payload: dict[str, Any]) -> None:
+    def _absorb(self, kind: str, payload: dict[str, Any]) -> bool:
+        """Keep what a late page needs; False for an unknown kind (dropped)."""
         if kind == "header":
             self._header = payload
         elif kind == "frame":
@@ -190,8 +199,10 @@ class MapServer:
             self._end = payload
         else:
             log.warning("live map: unknown message kind %r dropped", kind)
-            return
-        text = json.dumps({"type": kind, kind: payload}, separators=(",", ":"))
+            return False
+        return True
+
+    def _fan_out(self, text: str) -> None:
         for page in self._pages:
             if len(page.pending) >= CLIENT_BACKLOG:
                 page.pending.popleft()

@@ -285,8 +285,16 @@ function connectLive() {
   };
   ws.onmessage = (event) => {
     const msg = JSON.parse(event.data);
-    if (msg.type === "header") {
-      setHeader(msg.header);
+    if (msg.type === "batch") {
+      for (const [kind, payload] of msg.items) {
+        if (kind === "header") {
+          setHeader(payload);
+        } else if (kind === "frame") {
+          if (state.header && addFrame(payload) && !state.ended) state.framesWhileRunning++;
+        } else if (kind === "end") {
+          state.ended = payload;
+        }
+      }
     } else if (msg.type === "sync") {
       if (!state.header || state.header.seed !== msg.header.seed) setHeader(msg.header);
       const fresh = state.frames.length === 0;
@@ -296,11 +304,6 @@ function connectLive() {
       if (fresh) state.events = msg.events.slice();
       if (msg.end) state.ended = msg.end;
       if (!msg.end && msg.frame) state.framesWhileRunning++;
-    } else if (msg.type === "frame") {
-      if (!state.header) return;
-      if (addFrame(msg.frame) && !state.ended) state.framesWhileRunning++;
-    } else if (msg.type === "end") {
-      state.ended = msg.end;
     }
     if ($("follow").checked) state.idx = Math.max(0, state.frames.length - 1);
     window.__liveState.ready = state.frames.length > 0;

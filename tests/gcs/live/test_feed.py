@@ -83,11 +83,12 @@ def test_a_page_that_never_reads_is_dropped_from_not_waited_for() -> None:
                     while True:
                         if msg["type"] == "sync":
                             covered |= set(msg["covered"])
-                            frame = msg["frame"]
+                            times = [msg["frame"]["t"]]
                         else:
-                            covered |= set(msg["frame"]["cov"])
-                            frame = msg["frame"]
-                        if frame["t"] == last:
+                            frames = [p for kind, p in msg["items"] if kind == "frame"]
+                            covered |= {c for f in frames for c in f["cov"]}
+                            times = [f["t"] for f in frames]
+                        if last in times:
                             break
                         msg = json.loads((await fresh.receive(timeout=120)).data)
                 await stuck.close()
