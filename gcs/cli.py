@@ -29,7 +29,8 @@ examples:
   gcs simulate scenarios/c4.yaml --scheme tc-pipe --rate 2.5 --seeds 30 --jobs 2
 
 results: DIR/metrics.json (summary: mean, ci95, per_seed of every metric), coverage.csv,
-coverage.png, visits_heatmap.png, events.jsonl, scenario.yaml (the resolved scenario).
+coverage.png, visits_heatmap.png, events.jsonl, scenario.yaml (the resolved scenario),
+replay.jsonl.gz (the first seed on a map: `gcs view DIR`; --live shows it as it runs).
 Metric definitions: docs/results.md. Scenario fields: docs/scenarios.md.
 
 exit status (metrics.json "status", its "reasons" say why; docs/results.md):

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from gcs.results.atomic import atomic_write_bytes
 from uav_agent.config import Scenario
 from uav_agent.core.agent import Role
 from uav_agent.core.route_map import route_map_part
@@ -190,10 +191,8 @@ def encode_replay(header: Mapping[str, Any], frames: Iterable[Mapping[str, Any]]
 
 
 def write_replay(path: Path, data: bytes) -> None:
-    """Write replay bytes atomically (a reader never sees half a file)."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
+    """Write replay bytes atomically, like every file of a results folder."""
+    atomic_write_bytes(path, data)
 
 
 @dataclass(frozen=True, slots=True)
