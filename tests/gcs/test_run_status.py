@@ -66,10 +66,10 @@ def test_authentication_rejections_are_summed_from_every_counter_named_so() -> N
 
 
 def _flaky_run_seed(bad: set[int]) -> Any:
-    def run(scenario: Any, seed: int, progress: Any = None) -> EngineResult:
+    def run(scenario: Any, seed: int, progress: Any = None, **kwargs: Any) -> EngineResult:
         if seed in bad:
             raise RuntimeError(f"boom in seed {seed}")
-        return run_seed(scenario, seed, progress=progress)
+        return run_seed(scenario, seed, progress=progress, **kwargs)
 
     return run
 
@@ -135,10 +135,12 @@ def test_a_grid_carries_its_points_reasons(tmp_path: Path, monkeypatch: pytest.M
 def test_ctrl_c_in_simulate_is_partial_with_its_reason_and_exits_130(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    def interrupted_at_seed_2(scenario: Any, seed: int, progress: Any = None) -> EngineResult:
+    def interrupted_at_seed_2(
+        scenario: Any, seed: int, progress: Any = None, **kwargs: Any
+    ) -> EngineResult:
         if seed == 2:
             raise KeyboardInterrupt  # as SIGINT arrives in the running seed
-        return run_seed(scenario, seed, progress=progress)
+        return run_seed(scenario, seed, progress=progress, **kwargs)
 
     monkeypatch.setattr(gcs.simulate, "run_seed", interrupted_at_seed_2)
     sets = [a for s in SHORT for a in ("--set", s)]
