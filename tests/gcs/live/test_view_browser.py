@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import socket
 from pathlib import Path
 from typing import Any
 
@@ -76,3 +77,14 @@ def test_view_refuses_a_folder_without_replay_in_one_line(tmp_path: Path) -> Non
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 2
     assert err.count("\n") == 1 and REPLAY_FILE in err and "cannot read" in err
+
+
+def test_view_refuses_a_taken_port_in_one_line(flow_run: Path) -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        proc = gcs_process("view", str(flow_run), "--port", str(port))
+        _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 2
+    assert err.count("\n") == 1 and f"--port: cannot listen on 127.0.0.1:{port}" in err
