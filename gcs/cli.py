@@ -239,7 +239,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             flush=True,
         )
         if live is not None:
-            live.finish(outcome.status.value, outcome.out_dir)
+            live.finish(outcome.status.value, outcome.out_dir, linger=not outcome.partial)
         return exit_code(outcome.status)
     if args.command == "grid":
         return _grid(parser, args)

@@ -148,14 +148,23 @@ class LiveSession:
         self.feed.put(("frame", obj) if self._headed else ("header", obj))
         self._headed = True
 
-    def finish(self, status: str, results_dir: Path) -> None:
-        """Tell the page the run ended, then serve until Ctrl-C."""
+    def finish(self, status: str, results_dir: Path, *, linger: bool = True) -> None:
+        """Tell the page the run ended, then serve until Ctrl-C (with ``linger``; a run
+        stopped by Ctrl-C does not wait for a second one)."""
         self.feed.put(("end", {"status": status, **_summary(results_dir)}))
-        dropped = self.feed.dropped
+        drops = (
+            f"{self.feed.dropped} frame(s) dropped on the way to the server, "
+            f"{self.server.page_drops} batch(es) from pages' backlogs"
+        )
+        if not linger:
+            # Let the pump hand the end to the pages before the server goes.
+            time.sleep(0.5)
+            self.server.stop()
+            print(f"run stopped ({status}); live map closed ({drops})", flush=True)
+            return
         print(
-            f"run finished ({status}); live map still at {self.server.url} "
-            f"({dropped} frame(s) dropped on the way to the server, "
-            f"{self.server.page_drops} from pages' backlogs); Ctrl-C to stop",
+            f"run finished ({status}); live map still at {self.server.url} ({drops}); "
+            "Ctrl-C to stop",
             flush=True,
         )
         _serve_until_interrupt(self.server)

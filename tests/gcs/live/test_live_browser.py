@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import re
+import signal
 from pathlib import Path
 from typing import Any
+
+import aiohttp
 
 from gcs.live.replay import REPLAY_FILE, read_replay
 from tests.gcs.live.conftest import FLOW, SMOKE, WAIT_MS, gcs_process, keep_shot, stop
@@ -71,3 +75,39 @@ def test_live_refuses_several_seeds_in_one_line(tmp_path: Path) -> None:
     assert proc.returncode == 2
     assert err.count("\n") == 1 and "--live shows one seed" in err
     assert not (tmp_path / "x" / "metrics.json").exists()
+
+
+def test_ctrl_c_during_a_live_run_stops_it_partial_without_lingering(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    # A long run (3000 s simulated): Ctrl-C comes as soon as its first frame is out.
+    proc = gcs_process(
+        "simulate", str(SMOKE), "--set", "run.duration_s=3000", "--set", "run.metrics_end_s=3000",
+        "--out", str(out), "--quiet", "--live", "--live-port", "0", "--live-wait",
+    )  # fmt: skip
+    try:
+        assert proc.stdout is not None
+        match = re.search(r"(http://127\.0\.0\.1:\d+/)", proc.stdout.readline())
+        assert match
+
+        async def first_frame() -> None:
+            async with (
+                aiohttp.ClientSession() as session,
+                session.ws_connect(match.group(1) + "ws", max_msg_size=0) as ws,
+            ):
+                while True:
+                    msg = json.loads((await ws.receive(timeout=120)).data)
+                    items = msg.get("items", [])
+                    if msg["type"] == "sync" or any(kind == "frame" for kind, _ in items):
+                        return
+
+        asyncio.run(first_frame())
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=120)
+    finally:
+        stop(proc)
+    assert proc.returncode == 130
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["partial"] is True
+    replay = read_replay(out / REPLAY_FILE)
+    assert 0 < len(replay.frames) < 3001
+    assert proc.stdout is not None and "live map closed" in proc.stdout.read()
