@@ -108,6 +108,9 @@ def add_run_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
         "in MAVProxy or QGroundControl; by default the agents turn off what they do not read",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    from gcs.live.command import add_live_options  # the map page (gcs/live, docs/live.md)
+
+    add_live_options(run)
 
 
 def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
@@ -149,6 +152,12 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
     except OutDirError as exc:
         return refuse(f"--out: {exc}")
     seed = scenario.run.seed if args.seed is None else args.seed
+    from gcs.sitl.live_feed import start_feed
+
+    feed = start_feed(args, scenario, seed)
+    if isinstance(feed, str):
+        return refuse(feed)
+    frames, live = feed
     options = SitlOptions(
         out_dir=out,
         seed=seed,
@@ -157,6 +166,7 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
         base_port=args.base_port,
         signing_key=key,
         full_telemetry=args.full_telemetry,
+        observer=frames.observe,
     )
     bar = None
     if not args.quiet:
@@ -204,6 +214,7 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
     )
     for reason in run.reasons:
         print(f"gcs: {reason.code}: {reason.detail}", file=sys.stderr)
+    frames.finish(out, live, status.value, result.partial)
     return exit_code(status)
 
 

@@ -127,6 +127,9 @@ class SitlOptions:
     run_key: RunKey | None = None
     """The run key; None: a fresh one (``secrets``). Given only by tests that play an
     insider."""
+    observer: Callable[[Any, float], None] | None = None
+    """Called with the runner at every metrics sample; it must only read (the map's frames:
+    ``gcs.sitl.live_feed``)."""
 
 
 @dataclass(slots=True)
@@ -254,6 +257,8 @@ class _Runner:
         self.recorder = SwarmMetricsRecorder.from_scenario(s, options.seed)
         self.searching = np.ones(self.n, dtype=np.bool_)
         """Per UAV, in the search role as its latest Ack says (only searchers scan)."""
+        self.roles: list[Role] = [Role.SEARCH] * self.n
+        """Per UAV, its role as its latest Ack says."""
         self.busy: set[int] = set()
         self.oracle_mode = self.params.oracle_connectivity
         """The named oracle option: serve the global view before each STEP phase."""
@@ -700,6 +705,7 @@ class _Runner:
             self.sent[k] = a.sent
             if k != BS_ID:
                 self.searching[k - 1] = a.role is Role.SEARCH
+                self.roles[k - 1] = a.role
                 if a.waypoint is not None:
                     self.waypoints[k] = a.waypoint
             if a.busy or a.backlog:
@@ -764,6 +770,8 @@ class _Runner:
 
     def _sample(self, t: float) -> None:
         self.recorder.on_sample(t, self._positions()[1:], self._alive(), self.searching)
+        if self.o.observer is not None:
+            self.o.observer(self, t)
 
     def _failures_due(self, t: float, *, check_children: bool) -> None:
         for node, when in self.world.failures.items():
