@@ -150,7 +150,15 @@ class LiveSession:
 
     def finish(self, status: str, results_dir: Path, *, linger: bool = True) -> None:
         """Tell the page the run ended, then serve until Ctrl-C (with ``linger``; a run
-        stopped by Ctrl-C does not wait for a second one)."""
+        stopped by Ctrl-C does not wait for a second one). A Ctrl-C anywhere in here stops
+        the server cleanly."""
+        try:
+            self._finish(status, results_dir, linger)
+        except KeyboardInterrupt:
+            self.server.stop()
+            print("map server stopped", flush=True)
+
+    def _finish(self, status: str, results_dir: Path, linger: bool) -> None:
         self.feed.put(("end", {"status": status, **_summary(results_dir)}))
         drops = (
             f"{self.feed.dropped} frame(s) dropped on the way to the server, "
