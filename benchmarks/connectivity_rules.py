@@ -57,12 +57,23 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--scenario", default="scenarios/c1.yaml", help="base scenario")
     parser.add_argument("--set", action="append", default=[], help="extra override, repeatable")
+    parser.add_argument(
+        "--swarms",
+        nargs="+",
+        choices=[f"{u}x{int(v)}" for u, v in SWARMS.values()],
+        help="only these swarms, as UAVSxSPEED (e.g. 50x20 30x40); default all three",
+    )
+    parser.add_argument(
+        "--rules", nargs="+", choices=RULES, default=list(RULES), help="only these rules"
+    )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     header = "| swarm | rule | " + " | ".join(h for _, h, _ in METRICS) + " |"
     rows = [header, "|" + "---|" * (len(METRICS) + 2)]
     for label, (uavs, speed) in SWARMS.items():
-        for rule in RULES:
+        if args.swarms and f"{uavs}x{int(speed)}" not in args.swarms:
+            continue
+        for rule in args.rules:
             out = args.out / f"{uavs}uav-{int(speed)}ms-{rule}"
             cmd = [
                 sys.executable, "-m", "gcs.cli", "simulate", args.scenario,
