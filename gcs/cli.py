@@ -3,6 +3,7 @@
 gcs simulate SCENARIO.yaml --seeds 5 --out DIR [--set KEY=VALUE ...]
 gcs grid SCENARIO.yaml --schemes tc-pipe,pipe,aodv --rates 1,2,3.5 --seeds 5 --out DIR
 gcs run SCENARIO.yaml --out DIR [--seed N] (a multiprocess SITL run)
+gcs sweep SWEEP.yaml --out DIR [--scheduler tcp://HOST:PORT] (many runs on Dask)
 """
 
 from __future__ import annotations
@@ -127,6 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
     from gcs.sitl.command import add_run_parser
 
     add_run_parser(sub)
+    from gcs.sweep.command import add_sweep_parser
+
+    add_sweep_parser(sub)
     return p
 
 
@@ -224,6 +228,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from gcs.sitl.command import run_command
 
         return run_command(args, _overrides(args))
+    if args.command == "sweep":
+        from gcs.sweep.command import sweep_command
+
+        return sweep_command(args)
     parser.error(f"unknown command {args.command}")
     return 2
 

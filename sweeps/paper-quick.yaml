@@ -1,0 +1,33 @@
+# Every figure of the paper's evaluation with one seed and 1500-s runs (docs/sweeps.md): a check
+# that the whole pipeline works, not a measurement (no confidence intervals with one seed, and
+# a 500-s window instead of 2000 s). 50 runs.
+#   gcs sweep sweeps/paper-quick.yaml --out results/paper-quick
+name: paper-quick
+description: "Every figure's points, one seed, 1500-s runs: a check in minutes"
+schemes: [tc-pipe, pipe, aodv, relay, concov-pipe]
+seeds: {count: 1, first: 1}
+set:
+  run.duration_s: 1500
+  run.metrics_end_s: 1500
+studies:
+  # PDR against data rate, and the route and coverage bars of the paper's main setting:
+  # one target (C1) and three (C4), 30 UAVs at 20 m/s.
+  - name: rates
+    scenarios:
+      - ../scenarios/c1.yaml
+      - ../scenarios/c4.yaml
+    rates_mbps: [1.0, 2.0, 3.5]
+  # The denser, faster swarm: 50 UAVs at 40 m/s, at 2 Mbit/s.
+  - name: settings
+    scenarios:
+      - {file: ../scenarios/c1.yaml, set: {swarm.uavs: 50, swarm.speed_mps: 40}}
+      - {file: ../scenarios/c4.yaml, set: {swarm.uavs: 50, swarm.speed_mps: 40}}
+    rates_mbps: [2.0]
+  # The failure study at 2 Mbit/s; every failure falls inside the shortened run.
+  - name: failures
+    scenarios:
+      - ../scenarios/c1-fail20.yaml
+      - ../scenarios/c1-fail30.yaml
+    rates_mbps: [2.0]
+    set:
+      failures.window_end_s: 1500
