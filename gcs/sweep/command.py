@@ -154,12 +154,19 @@ def sweep_command(args: argparse.Namespace) -> int:
         except SweepConnectError as exc:
             return _refuse(str(exc))
         with cluster:
-            outcome = run_sweep(plan, args.out, cluster.client, show_progress=not args.quiet)
+            outcome = run_sweep(
+                plan,
+                args.out,
+                cluster.client,
+                show_progress=not args.quiet,
+                stop_cluster=cluster.close,
+            )
     # gcs report: the lead wires `gcs.report.make_report(args.out)` here at merge (issue 14).
     state = "PARTIAL sweep" if outcome.partial else "sweep"
     print(
         f"{state} {plan.name}: {outcome.done}/{outcome.total} result(s) in {args.out} "
-        f"({outcome.written} run now, {outcome.skipped} done before, {outcome.failed} failed): "
+        f"({outcome.done - outcome.skipped} new, {outcome.skipped} done before, "
+        f"{outcome.failed} failed): "
         f"status {outcome.status.value}"
     )
     return exit_code(outcome.status)

@@ -21,7 +21,9 @@ import json
 import logging
 import os
 import shutil
-from collections.abc import Iterator
+import signal
+import threading
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -75,12 +77,17 @@ class Cluster:
 
     client: Any
     local: Any = None
+    closed: bool = False
 
     @property
     def workers(self) -> int:
         return len(self.client.scheduler_info().get("workers", {}))
 
     def close(self) -> None:
+        """Close the client, and the local cluster (its workers stop). Idempotent."""
+        if self.closed:
+            return
+        self.closed = True
         # A cluster whose workers were just interrupted may complain while closing.
         with contextlib.suppress(Exception):
             self.client.close(timeout=10)
@@ -104,6 +111,21 @@ def _line(err: BaseException) -> str:
     return " ".join(f"{type(err).__name__}: {err}".split())
 
 
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while the local workers start: they inherit it, so a Ctrl-C (sent to
+    the terminal's whole process group) reaches the driver only, which cancels and closes
+    the cluster, instead of a traceback from every worker."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def connect(scheduler: str | None, workers: int | None = None) -> Cluster:
     """A client of the cluster at ``scheduler`` (``tcp://HOST:PORT``), or of a new local one:
     ``workers`` processes (default one per core) of one thread each, on 127.0.0.1, no
@@ -120,7 +142,10 @@ def connect(scheduler: str | None, workers: int | None = None) -> Cluster:
             ) from None
     n = workers or os.cpu_count() or 1
     try:
-        with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+        with (
+            dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}),
+            _sigint_ignored(),
+        ):
             local = LocalCluster(  # type: ignore[no-untyped-call]
                 n_workers=n,
                 threads_per_worker=1,
@@ -150,12 +175,10 @@ class SweepOutcome:
     """Submitted tasks that found their result already written (another attempt's)."""
     failed: int
     interrupted: bool
+    done: int
+    """Tasks with a result folder when the tables were written (after an interrupt, tasks
+    that finished after their future was cancelled count too; the rest appear on resume)."""
     reasons: tuple[Reason, ...] = field(default=())
-
-    @property
-    def done(self) -> int:
-        """Tasks with a result now."""
-        return self.skipped + self.written + self.existed
 
     @property
     def partial(self) -> bool:
@@ -204,13 +227,16 @@ def run_sweep(
     client: Any,
     *,
     show_progress: bool = True,
+    stop_cluster: Callable[[], None] | None = None,
 ) -> SweepOutcome:
     """Run every task of ``plan`` without a result in ``out_dir`` on ``client``'s cluster
     (a ``distributed.Client``; may be None when every task is done: the tables are rebuilt).
 
     ``out_dir`` must exist (see ``prepare_out_dir``). Writes sweep.yaml and manifest.json
     first (marked partial until the end), then results as they come, then failures.jsonl,
-    runs.csv, summary.csv and manifest.json (last).
+    runs.csv, summary.csv and manifest.json (last). ``stop_cluster`` is called after an
+    interrupt, before the tables are written (the local cluster's close: its running tasks
+    would otherwise go on writing results the tables do not list).
     """
     from distributed import as_completed
 
@@ -282,6 +308,9 @@ def run_sweep(
             client.cancel([f for f in futures if not f.done()], force=True)
     finally:
         bar.close()
+    if interrupted and stop_cluster is not None:
+        # Running tasks finish what they write before the tables count the folders.
+        stop_cluster()
     if not interrupted:
         _remove_leftovers(runs_dir)
     outcome = SweepOutcome(
@@ -293,6 +322,7 @@ def run_sweep(
         existed,
         len(failures),
         interrupted,
+        len(done_keys(out_dir, plan)),
     )
     outcome = dataclasses.replace(outcome, reasons=_reasons(outcome, failures))
     failures.sort(key=lambda f: (f["point"], f["seed"]))
@@ -332,7 +362,7 @@ def _reasons(outcome: SweepOutcome, failures: list[dict[str, Any]]) -> tuple[Rea
                 f"{first['point']} seed {first['seed']}: {first['error']}",
             )
         )
-        if outcome.written + outcome.existed == 0 and not outcome.interrupted:
+        if outcome.done == outcome.skipped and not outcome.interrupted:
             out.append(
                 Reason("no_result", f"none of the {outcome.submitted} task(s) run gave a result")
             )

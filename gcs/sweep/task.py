@@ -25,6 +25,7 @@ from enum import StrEnum
 from pathlib import Path
 
 from gcs.results.atomic import atomic_write_text
+from gcs.results.writer import METRICS_JSON
 from gcs.sweep.keys import project_version
 from uav_agent.config import Scenario, dump_scenario_yaml
 
@@ -84,7 +85,7 @@ def run_task(spec: TaskSpec) -> TaskResult:
             "install the same version everywhere"
         )
     target = runs / spec.key
-    if target.exists():
+    if (target / METRICS_JSON).is_file():
         return TaskResult(spec.key, TaskOutcome.EXISTS, host)
     # Imported here: the driver never runs the engine, and a worker pays for it once.
     from gcs.engine import run_seed
@@ -105,6 +106,11 @@ def run_task(spec: TaskSpec) -> TaskResult:
             # Renaming a folder onto a non-empty one fails: another attempt got there first.
             if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY):
                 raise
+            if not (target / METRICS_JSON).is_file():
+                # Not one of ours (those appear whole): left for a person to look at.
+                raise SweepTaskError(
+                    f"{target} exists without {METRICS_JSON}: not a sweep result; remove it"
+                ) from None
             shutil.rmtree(tmp, ignore_errors=True)
             log.info("task %s: another attempt wrote it first; this copy discarded", spec.key)
             return TaskResult(spec.key, TaskOutcome.EXISTS, host)
