@@ -278,6 +278,9 @@ def run_sweep(
             for fut in as_completed(futures):  # type: ignore[no-untyped-call]
                 spec = by_key[fut.key]
                 if fut.status == "cancelled":
+                    # Not by this driver (it cancels only after leaving this loop): the
+                    # scheduler lost or restarted. The task counts as not run.
+                    log.warning("%s seed %d: cancelled by the cluster", spec.point_id, spec.seed)
                     continue
                 if fut.status == "error":
                     err = fut.exception()

@@ -241,6 +241,7 @@ def test_the_shipped_sweeps_load_and_expand() -> None:
     assert {p.scheme for p in quick.points} == {p.scheme for p in paper.points}
     assert {p.scenario.failures.fraction for p in quick.points} == {0.0, 0.2, 0.3}
     assert {p.rate_mbps for p in quick.points} == {1.0, 2.0, 3.5}
+    assert {p.targets for p in quick.points} == {"C3", "C6"}
     assert all(p.scenario.run.duration_s == 1500.0 for p in quick.points)
     assert len({p.point_id for p in paper.points}) == len(paper.points)
 
