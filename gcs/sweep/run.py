@@ -79,10 +79,6 @@ class Cluster:
     local: Any = None
     closed: bool = False
 
-    @property
-    def workers(self) -> int:
-        return len(self.client.scheduler_info().get("workers", {}))
-
     def close(self) -> None:
         """Close the client, and the local cluster (its workers stop). Idempotent."""
         if self.closed:
