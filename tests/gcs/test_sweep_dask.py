@@ -312,6 +312,7 @@ def test_a_task_that_raises_is_one_failure_line_and_the_sweep_is_degraded(
     assert [r["key"] for r in read_csv(out / RUNS_CSV)] == [plan.tasks[1].key]
     summary = read_csv(out / SUMMARY_CSV)
     assert [s["n"] for s in summary] == ["0", "1"] and summary[0]["coverage_mean"] == ""
+    assert summary[1]["coverage_mean"] != "" and summary[1]["coverage_ci95"] == ""  # n == 1
     manifest = json.loads((out / MANIFEST_JSON).read_text())
     assert (manifest["status"], manifest["failed_tasks"], manifest["partial"]) == (
         "degraded",
