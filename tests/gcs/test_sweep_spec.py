@@ -244,6 +244,19 @@ def test_the_shipped_sweeps_load_and_expand() -> None:
     assert {p.targets for p in quick.points} == {"C3", "C6"}
     assert all(p.scenario.run.duration_s == 1500.0 for p in quick.points)
     assert len({p.point_id for p in paper.points}) == len(paper.points)
+    routing = load_sweep(REPO / "sweeps" / "routing-c1-c4.yaml")
+    # 2 target sets x 2 swarm sizes x 5 schemes x 3 rates, 5 seeds; the 2 Mbit/s study first.
+    assert (len(routing.points), len(routing.tasks)) == (60, 300)
+    assert [p.rate_mbps for p in routing.points[:20]] == [2.0] * 20
+    assert {p.targets for p in routing.points} == {"C1", "C4"}
+    assert {p.scenario.swarm.uavs for p in routing.points} == {30, 50}
+
+
+def test_every_shipped_sweep_loads() -> None:
+    files = sorted((REPO / "sweeps").glob("*.yaml"))
+    assert len(files) >= 3
+    for path in files:
+        assert load_sweep(path).tasks, path.name
 
 
 def test_gcs_sweep_refuses_bad_input_with_exit_2_before_anything_runs(tmp_path: Path) -> None:
