@@ -7,7 +7,10 @@ run (this ground station, fw-sim, the agents) and the sum of their peak resident
 (VmHWM, read from /proc just before the run ends). Targets on 2 cores: >= 10x real time for
 30 UAVs, >= 5x for 50, <= 4 GiB in all.
 
-Usage: python benchmarks/sitl_bench.py [--cases 30 50] [--duration 600] [--seed 1]
+Usage: python benchmarks/sitl_bench.py [--cases 30 50] [--duration 600] [--seed 1] [--out DIR]
+
+``--out DIR`` keeps each case's results in ``DIR/uavsN`` (``metrics.json``, ``events.jsonl``):
+two versions' runs of the same seed must give the same files (a lockstep run repeats).
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ def _proc(pid: int) -> tuple[float, int]:
         return 0.0, 0
 
 
-def run_case(uavs: int, duration: float, seed: int) -> None:
+def run_case(uavs: int, duration: float, seed: int, out: Path | None = None) -> None:
     targets, rate = CASES[uavs]
     scenario = load_scenario(
         SCENARIO,
@@ -68,9 +71,10 @@ def run_case(uavs: int, duration: float, seed: int) -> None:
                 names[pid] = name
 
     with tempfile.TemporaryDirectory() as tmp:
+        out_dir = Path(tmp) if out is None else out / f"uavs{uavs}"
         t0 = time.monotonic()
         cpu0 = time.process_time()
-        result = SitlRun(scenario, SitlOptions(out_dir=Path(tmp), seed=seed), progress).run()
+        result = SitlRun(scenario, SitlOptions(out_dir=out_dir, seed=seed), progress).run()
         wall = time.monotonic() - t0
         own_cpu = time.process_time() - cpu0
     own_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
@@ -102,9 +106,10 @@ def main() -> None:
     p.add_argument("--cases", nargs="+", type=int, default=[30, 50], choices=sorted(CASES))
     p.add_argument("--duration", type=float, default=600.0)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--out", type=Path, default=None, help="keep each case's results here")
     args = p.parse_args()
     for uavs in args.cases:
-        run_case(uavs, args.duration, args.seed)
+        run_case(uavs, args.duration, args.seed, args.out)
 
 
 if __name__ == "__main__":
