@@ -48,7 +48,9 @@ def _proc(pid: int) -> tuple[float, int]:
         return 0.0, 0
 
 
-def run_case(uavs: int, duration: float, seed: int, out: Path | None = None) -> None:
+def run_case(
+    uavs: int, duration: float, seed: int, out: Path | None = None, *, fork: bool = True
+) -> None:
     targets, rate = CASES[uavs]
     scenario = load_scenario(
         SCENARIO,
@@ -74,7 +76,9 @@ def run_case(uavs: int, duration: float, seed: int, out: Path | None = None) -> 
         out_dir = Path(tmp) if out is None else out / f"uavs{uavs}"
         t0 = time.monotonic()
         cpu0 = time.process_time()
-        result = SitlRun(scenario, SitlOptions(out_dir=out_dir, seed=seed), progress).run()
+        result = SitlRun(
+            scenario, SitlOptions(out_dir=out_dir, seed=seed, fork_agents=fork), progress
+        ).run()
         wall = time.monotonic() - t0
         own_cpu = time.process_time() - cpu0
     own_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
@@ -89,11 +93,12 @@ def run_case(uavs: int, duration: float, seed: int, out: Path | None = None) -> 
         f"PDR {s.get('pdr', float('nan')):.1f} %, coverage {s.get('coverage', 0):.1f} %"
     )
     fw = sum(c for pid, (c, _) in children.items() if names[pid] == "fw-sim")
+    zygote = sum(c for pid, (c, _) in children.items() if names[pid] == "zygote")
     agents = [c for pid, (c, _) in children.items() if names[pid].startswith("uav")]
     agent_rss = max((r for pid, (_, r) in children.items() if names[pid] != "fw-sim"), default=0)
     print(
-        f"  CPU s: ground station {own_cpu:.0f}, fw-sim {fw:.0f}, agents {sum(agents):.0f} "
-        f"({sum(agents) / max(1, len(agents)):.1f} each); "
+        f"  CPU s: ground station {own_cpu:.1f}, fw-sim {fw:.1f}, agents {sum(agents):.1f} "
+        f"({sum(agents) / max(1, len(agents)):.2f} each), agents' zygote {zygote:.1f}; "
         f"RSS MiB: ground station {own_rss / 2**20:.0f}, "
         f"agent {agent_rss / 2**20:.0f} (max); {result.counters.get('phases', 0)} phases"
     )
@@ -107,9 +112,14 @@ def main() -> None:
     p.add_argument("--duration", type=float, default=600.0)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--out", type=Path, default=None, help="keep each case's results here")
+    p.add_argument(
+        "--no-fork",
+        action="store_true",
+        help="start each agent in its own interpreter instead of forking it from the zygote",
+    )
     args = p.parse_args()
     for uavs in args.cases:
-        run_case(uavs, args.duration, args.seed, args.out)
+        run_case(uavs, args.duration, args.seed, args.out, fork=not args.no_fork)
 
 
 if __name__ == "__main__":

@@ -127,6 +127,10 @@ class SitlOptions:
     run_key: RunKey | None = None
     """The run key; None: a fresh one (``secrets``). Given only by tests that play an
     insider."""
+    fork_agents: bool = True
+    """Fork every agent from one zygote that imported the agent's code once
+    (:mod:`gcs.sitl.zygote`: about 0.5 CPU s less per agent); False: one interpreter each
+    (``python -m uav_agent.cli``). Same agents, same results either way."""
 
 
 @dataclass(slots=True)
@@ -367,9 +371,6 @@ class _Runner:
             port = ports[node - 1]
             self.uavs[node] = _Uav(node)
             argv = [
-                sys.executable,
-                "-m",
-                "uav_agent.cli",
                 "--sysid",
                 str(node),
                 "--mavlink",
@@ -394,7 +395,9 @@ class _Runner:
                 argv += ["--signing-key", o.signing_key.hex()]
             if not o.full_telemetry:
                 argv.append("--lean-streams")
-            self.children.start(f"uav{node:03d}", argv, self.sitl_dir / f"uav{node:03d}.log")
+            self.children.start_agent(
+                f"uav{node:03d}", argv, self.sitl_dir / f"uav{node:03d}.log", fork=o.fork_agents
+            )
         self._wait_agents(o.connect_timeout_s)
 
     def _layout(self) -> dict[str, Any]:

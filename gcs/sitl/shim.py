@@ -12,19 +12,34 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import os
 import signal
 import sys
 
 PR_SET_PDEATHSIG = 1
+PR_SET_NAME = 15
+
+
+@functools.cache
+def _libc() -> ctypes.CDLL:
+    # Looked up once: find_library runs ldconfig, which a fork server's children need not.
+    return ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
 
 
 def die_with_parent() -> bool:
     """Ask for SIGTERM on the parent's death; False where the kernel cannot."""
     if not sys.platform.startswith("linux"):
         return False
-    libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
-    return int(libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)) == 0
+    return int(_libc().prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)) == 0
+
+
+def set_name(name: str) -> bool:
+    """Name this process (``/proc/PID/comm``, what ps and top show: at most 15 bytes);
+    False where the kernel cannot."""
+    if not sys.platform.startswith("linux"):
+        return False
+    return int(_libc().prctl(PR_SET_NAME, name.encode()[:15], 0, 0, 0)) == 0
 
 
 def main(argv: list[str]) -> int:

@@ -96,17 +96,19 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def pid_of(marker: str, *fragments: str) -> int | None:
+def pid_of(marker: str, *fragments: str, comm: str | None = None) -> int | None:
     """The process whose command line mentions ``marker`` (the run's folder) and every one
-    of ``fragments`` (e.g. ``"uav_agent.cli"``, ``"--sysid 2 "``)."""
+    of ``fragments`` (e.g. ``"fw_sim.cli"``), and with ``comm`` its name is that (an agent
+    forked from the zygote, ``comm="uav002"``, has the zygote's command line)."""
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit() or int(entry.name) == os.getpid():
             continue
         try:
             argv = (entry / "cmdline").read_bytes().decode(errors="replace").split("\0")
+            name = (entry / "comm").read_text().strip()
         except OSError:
             continue
         line = " ".join(argv)
-        if marker in line and all(f in line for f in fragments):
+        if marker in line and all(f in line for f in fragments) and comm in (None, name):
             return int(entry.name)
     return None

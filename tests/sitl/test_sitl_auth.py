@@ -167,7 +167,10 @@ def test_an_outsider_is_refused_or_dropped_and_changes_nothing(tmp_path: Path) -
 
     run = SitlRun(
         _scenario(),
-        SitlOptions(out_dir=out, seed=1, zenoh_endpoint=endpoint, run_key=KEY),
+        # Agents in their own interpreters, so that their command lines are those checked
+        # for the key (forked ones carry the zygote's); the clean run's were forked: the
+        # same outputs also say forking changes nothing.
+        SitlOptions(out_dir=out, seed=1, zenoh_endpoint=endpoint, run_key=KEY, fork_agents=False),
         progress,
     )
     try:

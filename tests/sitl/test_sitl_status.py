@@ -56,7 +56,7 @@ def test_an_agent_killed_mid_run_degrades_the_run_and_exits_3(tmp_path: Path) ->
     run = _start(out, 40.0, "--speedup", "10")
     try:
         run.wait_for_sim_time(10.0)
-        pid = pid_of(str(out), "uav_agent.cli", "--sysid 2 ")
+        pid = pid_of(str(out), "gcs.sitl.zygote", comm="uav002")
         assert pid is not None
         os.kill(pid, signal.SIGKILL)
     finally:
