@@ -47,8 +47,10 @@ link's own requests as ``internal_*``.
 
 from __future__ import annotations
 
+import errno
 import logging
 import math
+import struct
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -136,6 +138,18 @@ LEAN_SILENCE: tuple[int, ...] = (
 """Streamed messages an agent never reads (it needs position, SYS_STATUS and HEARTBEAT)."""
 
 
+_POSITION_ID = int(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+_POSITION = M.MAVLink_global_position_int_message
+_POSITION_LEN = _POSITION.unpacker.size
+_POSITION_CRC_EXTRA = bytes([_POSITION.crc_extra])
+_POSITION_FIELDS = struct.Struct("<Iiiii hh")
+"""time_boot_ms, lat, lon, alt, relative_alt, vx, vy: the wire order's first seven."""
+_V2_MAGIC = 0xFD
+_V2_HEADER = 10
+"""Magic, length, incompat and compat flags, seq, sysid, compid, 3-byte message id."""
+_UDP_MAX = 65535
+
+
 Slot = Literal["guided", "mode", "arm", "interval"]
 Done = Callable[[int, float], None]
 """Completion callback: (MAV_RESULT or MAV_MISSION_RESULT, or _NO_ANSWER; now)."""
@@ -213,6 +227,17 @@ class MavlinkLink:
         self._conn.first_byte = False
         if signing_key is not None:
             self._conn.setup_signing(signing_key, sign_outgoing=True, link_id=0)
+        # The autopilot's per-tick position is read here, not by pymavlink (its generic parse
+        # is most of an agent's MAVLink cost): on a UDP link that sends to the autopilot
+        # (udpout, the SITL case), unsigned. Everything else still goes to pymavlink.
+        self._fast_socket: Any = None
+        if (
+            signing_key is None
+            and isinstance(self._conn, mavutil.mavudp)
+            and not self._conn.udp_server
+            and not self._conn.broadcast
+        ):
+            self._fast_socket = self._conn.port
         self._closed = False
         # The autopilot, once heard.
         self._target: int | None = None
@@ -409,17 +434,99 @@ class MavlinkLink:
             log.debug("send failed: %s", exc)
 
     def _service(self, now: float) -> None:
-        for _ in range(MAX_MESSAGES_PER_POLL):
+        if self._fast_socket is not None:
+            self._read_fast(now)
+        else:
+            for _ in range(MAX_MESSAGES_PER_POLL):
+                try:
+                    msg = self._conn.recv_msg()
+                except OSError as exc:
+                    self.counters["read_errors"] += 1
+                    log.debug("read failed: %s", exc)
+                    break
+                if msg is None:
+                    break
+                self._handle(msg, now)
+        self._timers(now)
+
+    def _read_fast(self, now: float) -> None:
+        """Every waiting datagram, frame by frame and in order, as ``recv_msg`` would hand
+        them over: an unsigned MAVLink 2 GLOBAL_POSITION_INT with a good checksum is decoded
+        here; any other frame, and anything that is not a whole frame, goes to pymavlink's
+        parser (which also keeps any bytes left over, so it then takes the whole datagram)."""
+        sock = self._fast_socket
+        mav = self._conn.mav
+        messages = 0
+        while messages < MAX_MESSAGES_PER_POLL:
             try:
-                msg = self._conn.recv_msg()
+                data = sock.recv(_UDP_MAX)
             except OSError as exc:
+                if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                    return
                 self.counters["read_errors"] += 1
                 log.debug("read failed: %s", exc)
-                break
-            if msg is None:
-                break
-            self._handle(msg, now)
-        self._timers(now)
+                return
+            size = len(data)
+            off = 0
+            while off < size:
+                if mav.buf_len() > 0:
+                    end = size  # pymavlink holds the start of a frame: it takes the rest
+                elif data[off] != _V2_MAGIC or size - off < _V2_HEADER + 2:
+                    end = size
+                else:
+                    plen = data[off + 1]
+                    end = off + _V2_HEADER + plen + 2
+                    if data[off + 2] & 1:  # signed: pymavlink checks the signature
+                        end += 13
+                    elif (
+                        end <= size
+                        and data[off + 7] == _POSITION_ID
+                        and data[off + 8] == 0
+                        and data[off + 9] == 0
+                        and data[off + 2] == 0
+                        and plen <= _POSITION_LEN
+                        and self._fast_position(data, off, plen, now)
+                    ):
+                        messages += 1
+                        off = end
+                        continue
+                    end = min(end, size)
+                for msg in mav.parse_buffer(data[off:end]) or ():
+                    self._conn.post_message(msg)
+                    self._handle(msg, now)
+                    messages += 1
+                off = end
+
+    def _fast_position(self, data: bytes, off: int, plen: int, now: float) -> bool:
+        """Decode one GLOBAL_POSITION_INT frame at ``off``; False (nothing done) if its
+        checksum is wrong, so that pymavlink reports it as bad data."""
+        crc = M.x25crc(data[off + 1 : off + _V2_HEADER + plen])
+        crc.accumulate(_POSITION_CRC_EXTRA)
+        tail = off + _V2_HEADER + plen
+        if crc.crc != data[tail] | data[tail + 1] << 8:
+            return False
+        payload = data[off + _V2_HEADER : tail]
+        if plen < _POSITION_LEN:  # MAVLink 2 drops trailing zero bytes
+            payload += bytes(_POSITION_LEN - plen)
+        self.counters["messages_in"] += 1
+        src, comp = data[off + 5], data[off + 6]
+        if src != self._target or comp != MAV_COMP_ID_AUTOPILOT1:
+            self.counters["messages_other"] += 1
+            return True
+        boot_ms, lat, lon, _alt, rel_alt, vx, vy = _POSITION_FIELDS.unpack_from(payload)
+        self._on_position(lat, lon, rel_alt, vx, vy, boot_ms, now)
+        return True
+
+    def _on_position(
+        self, lat: int, lon: int, rel_alt: int, vx: int, vy: int, boot_ms: int, now: float
+    ) -> None:
+        self._position = self.geo.to_local_e7(lat, lon)
+        self._velocity = (float(vy) / 100.0, float(vx) / 100.0)
+        self._altitude = float(rel_alt) / 1000.0
+        self._fresh = True
+        self._last_position_at = now
+        self._position_boot_s = boot_ms / 1000.0
+        self.counters["positions"] += 1
 
     def _wait_until(self, done: Callable[[], bool], deadline: float, what: str) -> None:
         while True:
@@ -452,13 +559,15 @@ class MavlinkLink:
             self.counters["messages_other"] += 1
             return
         if kind == "GLOBAL_POSITION_INT":
-            self._position = self.geo.to_local_e7(int(msg.lat), int(msg.lon))
-            self._velocity = (float(msg.vy) / 100.0, float(msg.vx) / 100.0)
-            self._altitude = float(msg.relative_alt) / 1000.0
-            self._fresh = True
-            self._last_position_at = now
-            self._position_boot_s = int(msg.time_boot_ms) / 1000.0
-            self.counters["positions"] += 1
+            self._on_position(
+                int(msg.lat),
+                int(msg.lon),
+                int(msg.relative_alt),
+                int(msg.vx),
+                int(msg.vy),
+                int(msg.time_boot_ms),
+                now,
+            )
         elif kind in ("SYS_STATUS", "BATTERY_STATUS"):
             remaining = int(msg.battery_remaining)
             if remaining >= 0 and (kind == "SYS_STATUS" or int(msg.id) == 0):
