@@ -64,6 +64,22 @@ def test_mac_is_hmac_sha256_truncated_to_16_bytes() -> None:
         Mac(b"short")
 
 
+def test_mac_tags_each_message_from_a_fresh_copy_of_the_keyed_state() -> None:
+    import hashlib
+    import hmac
+
+    key = bytes(range(32))
+    mac = Mac(key)
+    messages = [b"", b"a" * 120, b"b" * 1000, b"a" * 120]
+    tags = [mac.tag(m) for m in messages]  # one after another: nothing carries over
+    assert tags == [hmac.new(key, m, hashlib.sha256).digest()[:16] for m in messages]
+    assert tags[1] == tags[3]
+    # The pure-Python wrapper, where OpenSSL's state is not there to copy, tags the same.
+    wrapped = Mac(key)
+    wrapped._base = hmac.new(key, digestmod=hashlib.sha256)
+    assert [wrapped.tag(m) for m in messages] == tags
+
+
 def test_run_key_derives_distinct_secrets_and_hides_them() -> None:
     assert KEY.mac_key.hex() == "bb432af31b17259122e54c667d6eb0d30614ebd2797ebd213ba1a746c578c6ee"
     assert KEY.zenoh_password == "7215cc70f33ea00b61529942ac7c58e3"
