@@ -16,6 +16,7 @@ two versions' runs of the same seed must give the same files (a lockstep run rep
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import resource
 import tempfile
@@ -74,11 +75,12 @@ def run_case(
 
     with tempfile.TemporaryDirectory() as tmp:
         out_dir = Path(tmp) if out is None else out / f"uavs{uavs}"
+        options = SitlOptions(out_dir=out_dir, seed=seed)
+        if not fork:  # named only when off: the bench also measures versions before it
+            options = dataclasses.replace(options, fork_agents=False)
         t0 = time.monotonic()
         cpu0 = time.process_time()
-        result = SitlRun(
-            scenario, SitlOptions(out_dir=out_dir, seed=seed, fork_agents=fork), progress
-        ).run()
+        result = SitlRun(scenario, options, progress).run()
         wall = time.monotonic() - t0
         own_cpu = time.process_time() - cpu0
     own_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
