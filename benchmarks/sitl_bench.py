@@ -7,12 +7,16 @@ run (this ground station, fw-sim, the agents) and the sum of their peak resident
 (VmHWM, read from /proc just before the run ends). Targets on 2 cores: >= 10x real time for
 30 UAVs, >= 5x for 50, <= 4 GiB in all.
 
-Usage: python benchmarks/sitl_bench.py [--cases 30 50] [--duration 600] [--seed 1]
+Usage: python benchmarks/sitl_bench.py [--cases 30 50] [--duration 600] [--seed 1] [--out DIR]
+
+``--out DIR`` keeps each case's results in ``DIR/uavsN`` (``metrics.json``, ``events.jsonl``):
+two versions' runs of the same seed must give the same files (a lockstep run repeats).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import resource
 import tempfile
@@ -45,7 +49,9 @@ def _proc(pid: int) -> tuple[float, int]:
         return 0.0, 0
 
 
-def run_case(uavs: int, duration: float, seed: int) -> None:
+def run_case(
+    uavs: int, duration: float, seed: int, out: Path | None = None, *, fork: bool = True
+) -> None:
     targets, rate = CASES[uavs]
     scenario = load_scenario(
         SCENARIO,
@@ -68,9 +74,13 @@ def run_case(uavs: int, duration: float, seed: int) -> None:
                 names[pid] = name
 
     with tempfile.TemporaryDirectory() as tmp:
+        out_dir = Path(tmp) if out is None else out / f"uavs{uavs}"
+        options = SitlOptions(out_dir=out_dir, seed=seed)
+        if not fork:  # named only when off: the bench also measures versions before it
+            options = dataclasses.replace(options, fork_agents=False)
         t0 = time.monotonic()
         cpu0 = time.process_time()
-        result = SitlRun(scenario, SitlOptions(out_dir=Path(tmp), seed=seed), progress).run()
+        result = SitlRun(scenario, options, progress).run()
         wall = time.monotonic() - t0
         own_cpu = time.process_time() - cpu0
     own_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
@@ -85,11 +95,12 @@ def run_case(uavs: int, duration: float, seed: int) -> None:
         f"PDR {s.get('pdr', float('nan')):.1f} %, coverage {s.get('coverage', 0):.1f} %"
     )
     fw = sum(c for pid, (c, _) in children.items() if names[pid] == "fw-sim")
+    zygote = sum(c for pid, (c, _) in children.items() if names[pid] == "zygote")
     agents = [c for pid, (c, _) in children.items() if names[pid].startswith("uav")]
     agent_rss = max((r for pid, (_, r) in children.items() if names[pid] != "fw-sim"), default=0)
     print(
-        f"  CPU s: ground station {own_cpu:.0f}, fw-sim {fw:.0f}, agents {sum(agents):.0f} "
-        f"({sum(agents) / max(1, len(agents)):.1f} each); "
+        f"  CPU s: ground station {own_cpu:.1f}, fw-sim {fw:.1f}, agents {sum(agents):.1f} "
+        f"({sum(agents) / max(1, len(agents)):.2f} each), agents' zygote {zygote:.1f}; "
         f"RSS MiB: ground station {own_rss / 2**20:.0f}, "
         f"agent {agent_rss / 2**20:.0f} (max); {result.counters.get('phases', 0)} phases"
     )
@@ -102,9 +113,15 @@ def main() -> None:
     p.add_argument("--cases", nargs="+", type=int, default=[30, 50], choices=sorted(CASES))
     p.add_argument("--duration", type=float, default=600.0)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--out", type=Path, default=None, help="keep each case's results here")
+    p.add_argument(
+        "--no-fork",
+        action="store_true",
+        help="start each agent in its own interpreter instead of forking it from the zygote",
+    )
     args = p.parse_args()
     for uavs in args.cases:
-        run_case(uavs, args.duration, args.seed)
+        run_case(uavs, args.duration, args.seed, args.out, fork=not args.no_fork)
 
 
 if __name__ == "__main__":
