@@ -3,6 +3,7 @@
 gcs simulate SCENARIO.yaml --seeds 5 --out DIR [--set KEY=VALUE ...]
 gcs grid SCENARIO.yaml --schemes tc-pipe,pipe,aodv --rates 1,2,3.5 --seeds 5 --out DIR
 gcs run SCENARIO.yaml --out DIR [--seed N] (a multiprocess SITL run)
+gcs sweep SWEEP.yaml --out DIR [--scheduler tcp://HOST:PORT] (many runs on Dask)
 gcs report DIR (a sweep's figures and report.md)
 gcs view DIR [--port N] (a results folder's replay on a map in the browser)
 """
@@ -134,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     from gcs.sitl.command import add_run_parser
 
     add_run_parser(sub)
+    from gcs.sweep.command import add_sweep_parser
+
+    add_sweep_parser(sub)
     _add_report_parser(sub)
     return p
 
@@ -247,6 +251,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from gcs.sitl.command import run_command
 
         return run_command(args, _overrides(args))
+    if args.command == "sweep":
+        from gcs.sweep.command import sweep_command
+
+        return sweep_command(args)
     if args.command == "report":
         return _report(args)
     if args.command == "view":
