@@ -51,6 +51,9 @@ def flow_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture
 def page(tmp_path: Path) -> Iterator[Any]:
     """A page of a fresh headless Chromium (Debian's), driven by Playwright."""
+    if not Path(CHROMIUM).is_file():
+        # CI installs it (.ci/run); a developer machine may not have the browser yet.
+        pytest.skip(f"browser test: {CHROMIUM} missing (apt-get install chromium)")
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
