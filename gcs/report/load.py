@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gcs.sweep.table import MANIFEST_JSON, RUN_COLUMNS, RUNS_CSV, RUNS_DIR
+
 __all__ = [
     "COVERAGE_CSV",
     "FIXED_COLUMNS",
@@ -36,26 +38,11 @@ __all__ = [
     "load_sweep",
 ]
 
-MANIFEST_JSON = "manifest.json"
-RUNS_CSV = "runs.csv"
-RUNS_DIR = "runs"
 COVERAGE_CSV = "coverage.csv"
 FORMAT_VERSION = 1
 
-FIXED_COLUMNS: tuple[str, ...] = (
-    "point",
-    "key",
-    "scenario",
-    "targets",
-    "scheme",
-    "rate_mbps",
-    "uavs",
-    "speed_mps",
-    "failure_fraction",
-    "seed",
-    "status",
-)
-"""runs.csv's first columns, in this order; every later column is a scalar metric."""
+FIXED_COLUMNS: tuple[str, ...] = RUN_COLUMNS
+"""runs.csv's first columns, in this order (the sweep's); every later column is a metric."""
 
 _POINT_FIELDS = ("scenario", "targets", "scheme", "rate_mbps", "uavs", "speed_mps")
 _KEY = re.compile(r"[0-9a-f]{16}")

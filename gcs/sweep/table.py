@@ -36,6 +36,7 @@ __all__ = [
     "POINT_COLUMNS",
     "RUNS_CSV",
     "RUNS_DIR",
+    "RUN_COLUMNS",
     "SUMMARY_CSV",
     "RunRow",
     "TableStats",
@@ -62,6 +63,9 @@ POINT_COLUMNS: tuple[str, ...] = (
     "failure_fraction",
 )
 """The point fields both tables repeat, after ``point`` (and runs.csv's ``key``)."""
+
+RUN_COLUMNS: tuple[str, ...] = ("point", "key", *POINT_COLUMNS, "seed", "status")
+"""runs.csv's first columns, in this order; every later column is a scalar metric."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,7 +143,7 @@ def _csv_text(lines: Sequence[Sequence[str]]) -> str:
 def runs_csv(rows: Sequence[RunRow]) -> str:
     """The runs.csv text of ``rows`` (any order: sorted here)."""
     metrics = _metric_names(rows)
-    header = ["point", "key", *POINT_COLUMNS, "seed", "status", *metrics]
+    header = [*RUN_COLUMNS, *metrics]
     lines = [header]
     for row in sorted(rows, key=lambda r: (str(r.point["point"]), r.seed)):
         lines.append(
