@@ -15,3 +15,9 @@ mobility:
   map_share_bits: 16
   avoidance_push: away
   acceptance_lookahead_s: 1.0
+swarm:
+  # L1 guidance tuned as on a small fixed wing (ArduPlane's NAVL1_PERIOD; its default of 17 s
+  # is conservative, and small airframes fly tighter: ArduPilot's 3D-plane SITL model uses 7).
+  # BS-CAP's 200 m waypoint steps need tracking this tight to keep the swarm in reach of the
+  # BS as the authors' point-mass UAVs do (docs/bscap.md, "The airframe").
+  l1_period_s: 12.0

@@ -165,8 +165,12 @@ def test_map_share_bits_other_than_6_8_16_are_refused(tmp_path: object) -> None:
 def test_airframe_knobs_reach_the_engines_airframe() -> None:
     from gcs.engine.world import airframe_params
 
-    default = airframe_params(load_scenario(REPO_SCENARIOS / "c1.yaml"))
-    assert default.roll_rate_deg_s == 90.0 and default.l1_period == 17.0
+    default = airframe_params(load_scenario(REPO_SCENARIOS / "defaults.yaml"))
+    assert default.roll_rate_deg_s == 90.0 and default.l1_period == 17.0  # ArduPlane's
+    for name in ("c1", "c2", "c3", "c4", "c5", "c6", "c1-50uav-40ms", "c4-fail30"):
+        paper = airframe_params(load_scenario(REPO_SCENARIOS / f"{name}.yaml"))
+        # A small fixed wing's tuning: the roll and bank of the ArduPlane class, tighter L1.
+        assert (paper.roll_rate_deg_s, paper.max_bank_deg, paper.l1_period) == (90.0, 60.0, 12.0)
     point_mass = airframe_params(
         load_scenario(
             REPO_SCENARIOS / "c1.yaml",
