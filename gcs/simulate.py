@@ -159,6 +159,21 @@ def _error_line(err: BaseException) -> str:
     return " ".join(f"{type(err).__name__}: {err}".split())
 
 
+def engine_reasons(results: Sequence[EngineResult]) -> list[Reason]:
+    """What went wrong inside seeds that ran to their end: control frames that kept answering
+    each other past the round limit (a protocol loop whose frames were cut)."""
+    return [
+        Reason(
+            "echo_limit",
+            f"seed {r.seed}: control frames still echoing after the round limit at "
+            f"{r.counters['echo_limit_hits']} instant(s), "
+            f"first at t = {r.echo_limit_first_s:.1f} s",
+        )
+        for r in results
+        if r.counters.get("echo_limit_hits", 0)
+    ]
+
+
 def _reasons(
     seeds: Sequence[int],
     done: list[EngineResult],
@@ -176,6 +191,7 @@ def _reasons(
     out += [
         Reason("seed_error", f"seed {seed}: {errors[seed]}") for seed in seeds if seed in errors
     ]
+    out += engine_reasons(done)
     if errors and not done:
         out.append(Reason("no_result", f"none of the {len(seeds)} seed(s) gave a result"))
     return tuple(out)

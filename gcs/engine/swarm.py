@@ -54,6 +54,9 @@ from uav_agent.radio.ledger import IN_FLIGHT, PacketLedger
 
 log = logging.getLogger(__name__)
 
+MAX_DELIVER_ROUNDS = 10_000
+"""Rounds of control frames answered at one instant before the rest are cut (a loop)."""
+
 Progress = Callable[[float], None]
 Observer = Callable[["SwarmEngine", float], None]
 """Called at every metrics sample (and at t = 0) with the engine; it must only read."""
@@ -87,6 +90,8 @@ class EngineResult:
     ledger: PacketLedger | None = None
     replay: bytes | None = None
     """The replay file's bytes when the run was recorded (``gcs.live.replay``)."""
+    echo_limit_first_s: float = math.nan
+    """When control frames first hit the round limit (``counters["echo_limit_hits"]``)."""
 
 
 class SwarmEngine:
@@ -165,6 +170,10 @@ class SwarmEngine:
         self.oracle_mode = params.oracle_connectivity
         self.frames_delivered = 0
         self.frames_sent = 0
+        self.echo_limit_hits = 0
+        """Instants whose control frames were still answering each other after the round
+        limit (a protocol loop): the rest of that instant's frames were dropped."""
+        self.echo_limit_first_s = math.nan
         # Who hears whom: told whenever positions or liveness change.
         self._gate = RangeGate(self.positions, self.alive, self.params.radio_range_m)
 
@@ -239,6 +248,7 @@ class SwarmEngine:
             "frames_sent": self.frames_sent,
             "frames_delivered": self.frames_delivered,
             "mac_frames": self.channel.frames,
+            "echo_limit_hits": self.echo_limit_hits,
         }
         ledger = PacketLedger(self.window)
         for node in self.nodes:
@@ -273,6 +283,7 @@ class SwarmEngine:
             routing.flows,
             self.snapshot,
             ledger,
+            echo_limit_first_s=self.echo_limit_first_s,
         )
 
     def _apply_script(self, t: float) -> None:
@@ -399,7 +410,7 @@ class SwarmEngine:
         in_window = self.window[0] <= t < self.window[1]
         touched: set[int] = set()
         nodes = self.nodes
-        for _round in range(10_000):
+        for _round in range(MAX_DELIVER_ROUNDS):
             answered: set[int] = set()
             gate.prepare(sender for sender, _ in outgoing)
             for sender, frame in outgoing:
@@ -429,8 +440,14 @@ class SwarmEngine:
             if not outgoing:
                 return touched
         log.error(
-            "seed %d: control frames still echoing after 10000 rounds at t = %.3f", self.seed, t
+            "seed %d: control frames still echoing after %d rounds at t = %.3f",
+            self.seed,
+            MAX_DELIVER_ROUNDS,
+            t,
         )
+        if not self.echo_limit_hits:
+            self.echo_limit_first_s = t
+        self.echo_limit_hits += 1
         return touched
 
     def _maybe_snapshot(self, t: float) -> None:

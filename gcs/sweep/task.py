@@ -89,7 +89,7 @@ def run_task(spec: TaskSpec) -> TaskResult:
         return TaskResult(spec.key, TaskOutcome.EXISTS, host)
     # Imported here: the driver never runs the engine, and a worker pays for it once.
     from gcs.engine import run_seed
-    from gcs.simulate import write_run
+    from gcs.simulate import engine_reasons, write_run
 
     result = run_seed(spec.scenario, spec.seed)
     if result.partial:
@@ -98,7 +98,7 @@ def run_task(spec: TaskSpec) -> TaskResult:
     try:
         # As `gcs simulate` writes a one-seed run.
         atomic_write_text(tmp / "scenario.yaml", dump_scenario_yaml(spec.scenario))
-        write_run(tmp, spec.scenario, [result], partial=False)
+        write_run(tmp, spec.scenario, [result], partial=False, reasons=engine_reasons([result]))
         os.chmod(tmp, 0o755)  # mkdtemp makes it private; results are for everyone to read
         try:
             os.rename(tmp, target)

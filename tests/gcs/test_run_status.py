@@ -151,3 +151,37 @@ def test_ctrl_c_in_simulate_is_partial_with_its_reason_and_exits_130(
     assert (doc["status"], doc["partial"]) == ("partial", True)
     assert [r["code"] for r in doc["reasons"]] == ["interrupted"]
     assert [s["seed"] for s in doc["seeds"]] == [1]
+
+
+def test_control_frames_cut_at_the_round_limit_degrade_the_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import gcs.engine.swarm
+
+    # One round: every instant whose control frames get answered (the RREQ flood of the
+    # flow that starts once the target 600 m from the BS is found) hits it.
+    monkeypatch.setattr(gcs.engine.swarm, "MAX_DELIVER_ROUNDS", 1)
+    flow = [
+        "swarm.uavs=6",
+        "targets.positions_m=[[3000,800]]",
+        "run.duration_s=150",
+        "run.metrics_start_s=50",
+        "run.metrics_end_s=150",
+        "failures.window_start_s=50",
+        "failures.window_end_s=150",
+    ]
+    outcome = simulate(load_scenario(SMOKE, flow), [1], tmp_path, jobs=1, show_progress=False)
+    assert outcome.status is RunStatus.DEGRADED and exit_code(outcome.status) == 3
+    hits = outcome.results[0].counters["echo_limit_hits"]
+    assert hits > 0
+    doc = json.loads((tmp_path / "metrics.json").read_text())
+    assert doc["status"] == "degraded"
+    [reason] = doc["reasons"]
+    assert reason["code"] == "echo_limit"
+    assert f"at {hits} instant(s)" in reason["detail"]
+
+
+def test_a_clean_run_counts_no_round_limit_hits(tmp_path: Path) -> None:
+    outcome = simulate(load_scenario(SMOKE, SHORT), [1], tmp_path, jobs=1, show_progress=False)
+    assert outcome.results[0].counters["echo_limit_hits"] == 0
+    assert outcome.status is RunStatus.OK
