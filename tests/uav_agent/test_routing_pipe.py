@@ -280,6 +280,24 @@ def test_link_break_repairs_inside_the_pipe_before_any_discovery() -> None:
     assert net.route(1) == (1, 2, 0)
 
 
+def test_repairs_exclude_every_hop_that_failed_moments_before() -> None:
+    # Both A and B fail at once: S's data to B goes unacknowledged, the repair picks the
+    # route via A, whose RouteSetup fails too. The next repair must not pick B again (the
+    # two routes replaced each other at every unacknowledged frame, 5,000 times within one
+    # instant of a quick-sweep run): it tries the last route left, via D, whose RERR (A is
+    # gone) ends the repairs, and S discovers anew.
+    net = pipe_diamond()
+    net.start_flow(1)
+    net.run_until(10.0)
+    net.kill(2, 10.2)
+    net.kill(3, 10.2)
+    net.run_until(11.0)
+    breaks = [(r.details["route"], r.details["reason"]) for r in net.records_of("route_break")]
+    assert breaks == [([1, 3, 0], "link"), ([1, 2, 0], "link"), ([1, 5, 2, 0], "rerr")]
+    assert len(net.records_of("discovery")) == 2  # the first, and the one after the repairs
+    assert net.route(1) is None
+
+
 def test_energy_at_threshold_leaves_the_route_with_a_rerr() -> None:
     net = pipe_diamond()
     net.start_flow(1)

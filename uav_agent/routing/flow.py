@@ -194,6 +194,11 @@ class Trigger:
     notify: NotifySource | None = None
 
 
+REPAIR_CUT_HOLD_S = 2.0
+"""How long a failed hop stays out of the source's repairs: a Hello period (2 s), after
+which a neighbour that is still there has been heard again."""
+
+
 @dataclass(slots=True)
 class SourceFlow:
     """A source's flow: its state, deadline and what the current state needs."""
@@ -216,3 +221,10 @@ class SourceFlow:
     notify: NotifySource | None = None
     """The last Notify_Source for the active route: the pipe a repair searches."""
     ignored: Counter[tuple[FlowState, FlowEvent]] = field(default_factory=Counter)
+    repair_cut_s: float = -math.inf
+    """When the last of the cuts below was made. A repair excludes every link and node that
+    failed within ``REPAIR_CUT_HOLD_S`` of the one before, not only the last: two routes
+    whose first hops both failed would otherwise replace each other at every unacknowledged
+    frame (5,000 times within one instant of a run)."""
+    repair_cut_links: frozenset[LinkKey] = frozenset()
+    repair_cut_nodes: frozenset[int] = frozenset()

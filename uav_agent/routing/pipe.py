@@ -100,6 +100,7 @@ from uav_agent.mesh.routing_packets import NotifySource, RouteSetup, Rrep, Rreq
 from uav_agent.routing.base import ROUTED_STATES, NodeView, RoutingParams
 from uav_agent.routing.flow import (
     PIPE_TRANSITIONS,
+    REPAIR_CUT_HOLD_S,
     Action,
     FlowEvent,
     SourceFlow,
@@ -390,13 +391,18 @@ class PipeRouting(ReactiveRouting):
 
     def _break_and_repair(self, now: float, flow: SourceFlow, trigger: Trigger) -> None:
         self._record_break(now, flow, trigger.reason or "link")
+        cut_links, cut_nodes = trigger.cut_links, trigger.cut_nodes
+        if now - flow.repair_cut_s <= REPAIR_CUT_HOLD_S:
+            cut_links |= flow.repair_cut_links
+            cut_nodes |= flow.repair_cut_nodes
+        flow.repair_cut_s, flow.repair_cut_links, flow.repair_cut_nodes = now, cut_links, cut_nodes
         if flow.notify is not None:
             pipe = self._snapshot(now, flow.notify)
             graph = pipe.graph(
                 now,
                 self.params.cost,
-                without_nodes=trigger.cut_nodes,
-                without_links=trigger.cut_links,
+                without_nodes=cut_nodes,
+                without_links=cut_links,
             )
             chosen, _ = best_route(
                 graph, self.me, self.bs, self.params.cost, self.params.max_pipe_routes
