@@ -123,6 +123,9 @@ def _report(out: Path) -> None:
     except (ReportError, OSError) as exc:
         log.warning("report not made (rerun `gcs report %s`): %s", out, exc)
         return
+    except Exception as exc:  # a report bug must not cost the sweep its status and tables
+        log.warning("report not made (rerun `gcs report %s`): %s: %s", out, type(exc).__name__, exc)
+        return
     print(f"report: {path}")
 
 
