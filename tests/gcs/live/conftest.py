@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -101,3 +102,12 @@ def keep_shot(path: Path) -> None:
     if where:
         Path(where).mkdir(parents=True, exist_ok=True)
         shutil.copy(path, Path(where) / path.name)
+
+
+def live_url(proc: subprocess.Popen[str]) -> tuple[int, str]:
+    """The UAV count and page URL a ``--live`` run prints on its first line."""
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    match = re.search(r"\((\d+) UAVs\): (http://127\.0\.0\.1:\d+/)", line)
+    assert match, f"no URL in {line!r}"
+    return int(match.group(1)), match.group(2)

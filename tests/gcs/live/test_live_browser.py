@@ -12,7 +12,7 @@ from typing import Any
 import aiohttp
 
 from gcs.live.replay import REPLAY_FILE, read_replay
-from tests.gcs.live.conftest import FLOW, SMOKE, WAIT_MS, gcs_process, keep_shot, stop
+from tests.gcs.live.conftest import FLOW, SMOKE, WAIT_MS, gcs_process, keep_shot, live_url, stop
 
 
 def test_live_page_follows_the_run(page: Any, tmp_path: Path) -> None:
@@ -24,11 +24,7 @@ def test_live_page_follows_the_run(page: Any, tmp_path: Path) -> None:
         "--live", "--live-port", "0", "--live-wait",
     )  # fmt: skip
     try:
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        match = re.search(r"\((\d+) UAVs\): (http://127\.0\.0\.1:\d+/)", line)
-        assert match, f"no URL in {line!r}"
-        reported, url = int(match.group(1)), match.group(2)
+        reported, url = live_url(proc)
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.goto(url)

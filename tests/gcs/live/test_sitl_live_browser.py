@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 from typing import Any
 
 from gcs.live.replay import REPLAY_FILE, read_replay
-from tests.gcs.live.conftest import WAIT_MS, gcs_process, keep_shot, stop
+from tests.gcs.live.conftest import WAIT_MS, gcs_process, keep_shot, live_url, stop
 
 SITL_SMALL = Path(__file__).resolve().parents[3] / "scenarios" / "sitl-small.yaml"
 
@@ -21,11 +20,7 @@ def test_live_page_follows_a_sitl_run(page: Any, tmp_path: Path) -> None:
         "--out", str(out), "--quiet", "--live", "--live-port", "0", "--live-wait",
     )  # fmt: skip
     try:
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        match = re.search(r"\((\d+) UAVs\): (http://127\.0\.0\.1:\d+/)", line)
-        assert match, f"no URL in {line!r}"
-        reported, url = int(match.group(1)), match.group(2)
+        reported, url = live_url(proc)
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.goto(url)
