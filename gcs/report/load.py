@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs.sweep.table import MANIFEST_JSON, RUN_COLUMNS, RUNS_CSV, RUNS_DIR
+from gcs.results.writer import COVERAGE_CSV
+from gcs.sweep.table import MANIFEST_FORMAT_VERSION, MANIFEST_JSON, RUN_COLUMNS, RUNS_CSV, RUNS_DIR
 
 __all__ = [
     "COVERAGE_CSV",
@@ -38,8 +39,6 @@ __all__ = [
     "load_sweep",
 ]
 
-COVERAGE_CSV = "coverage.csv"
-FORMAT_VERSION = 1
 
 FIXED_COLUMNS: tuple[str, ...] = RUN_COLUMNS
 """runs.csv's first columns, in this order (the sweep's); every later column is a metric."""
@@ -126,9 +125,9 @@ def _load_manifest(path: Path) -> Manifest:
     for key in ("format_version", "sweep", "total_tasks", "points"):
         if key not in doc:
             raise ReportError(f"{name}: missing key {key!r}")
-    if doc["format_version"] != FORMAT_VERSION:
+    if doc["format_version"] != MANIFEST_FORMAT_VERSION:
         raise ReportError(
-            f"{name}: format_version {doc['format_version']!r} is not {FORMAT_VERSION}"
+            f"{name}: format_version {doc['format_version']!r} is not {MANIFEST_FORMAT_VERSION}"
         )
     if not isinstance(doc["sweep"], str):
         raise ReportError(f"{name}: 'sweep' must be a string, got {doc['sweep']!r}")

@@ -35,7 +35,7 @@ from gcs.results.atomic import atomic_write_bytes, atomic_write_text
 from gcs.results.document import to_json
 from gcs.results.status import Reason, RunStatus, reasons_to_json, run_status
 from gcs.sweep.spec import SweepPlan
-from gcs.sweep.table import MANIFEST_JSON, RUNS_DIR, write_tables
+from gcs.sweep.table import MANIFEST_FORMAT_VERSION, MANIFEST_JSON, RUNS_DIR, write_tables
 from gcs.sweep.task import TMP_SUFFIX, TaskOutcome, TaskResult, TaskSpec, run_task
 
 __all__ = [
@@ -54,7 +54,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-MANIFEST_FORMAT_VERSION = 1
 SWEEP_YAML = "sweep.yaml"
 FAILURES_JSONL = "failures.jsonl"
 

@@ -32,6 +32,7 @@ from gcs.results.atomic import atomic_write_text
 from gcs.results.stats import summarise
 
 __all__ = [
+    "MANIFEST_FORMAT_VERSION",
     "MANIFEST_JSON",
     "POINT_COLUMNS",
     "RUNS_CSV",
@@ -49,6 +50,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 MANIFEST_JSON = "manifest.json"
+MANIFEST_FORMAT_VERSION = 1
 RUNS_CSV = "runs.csv"
 SUMMARY_CSV = "summary.csv"
 RUNS_DIR = "runs"

@@ -16,19 +16,11 @@ from gcs.report.aggregate import Cell
 from gcs.report.markdown import fmt_cell
 from gcs.results.stats import summarise
 from gcs.simulate import simulate
+from tests.gcs.smoke_flow import FLOW as TINY
+from tests.gcs.smoke_flow import SMOKE
 from tests.gcs.sweep_folder import RunRow, write_sweep
 from uav_agent.config import load_scenario
 
-SMOKE = Path(__file__).resolve().parents[2] / "scenarios" / "smoke.yaml"
-TINY = [
-    "swarm.uavs=6",
-    "targets.positions_m=[[3000,800]]",  # 600 m from the BS: found, and a flow, within 150 s
-    "run.duration_s=150",
-    "run.metrics_start_s=50",
-    "run.metrics_end_s=150",
-    "failures.window_start_s=50",
-    "failures.window_end_s=150",
-]
 POINTS = [("pipe", 1.0, 0.0), ("pipe", 2.0, 0.0), ("aodv", 2.0, 0.0), ("pipe", 2.0, 0.5)]
 SEEDS = (1, 2)
 

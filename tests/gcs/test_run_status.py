@@ -24,10 +24,10 @@ from gcs.results.status import (
     status_of,
 )
 from gcs.simulate import simulate
+from tests.gcs.smoke_flow import FLOW, SMOKE
 from uav_agent.config import load_scenario
 from uav_agent.security.replay import auth_rejected
 
-SMOKE = Path(__file__).resolve().parents[2] / "scenarios" / "smoke.yaml"
 SHORT = ["run.duration_s=4", "run.metrics_start_s=0", "run.metrics_end_s=4", "swarm.uavs=4"]
 
 
@@ -161,16 +161,7 @@ def test_control_frames_cut_at_the_round_limit_degrade_the_run(
     # One round: every instant whose control frames get answered (the RREQ flood of the
     # flow that starts once the target 600 m from the BS is found) hits it.
     monkeypatch.setattr(gcs.engine.swarm, "MAX_DELIVER_ROUNDS", 1)
-    flow = [
-        "swarm.uavs=6",
-        "targets.positions_m=[[3000,800]]",
-        "run.duration_s=150",
-        "run.metrics_start_s=50",
-        "run.metrics_end_s=150",
-        "failures.window_start_s=50",
-        "failures.window_end_s=150",
-    ]
-    outcome = simulate(load_scenario(SMOKE, flow), [1], tmp_path, jobs=1, show_progress=False)
+    outcome = simulate(load_scenario(SMOKE, FLOW), [1], tmp_path, jobs=1, show_progress=False)
     assert outcome.status is RunStatus.DEGRADED and exit_code(outcome.status) == 3
     hits = outcome.results[0].counters["echo_limit_hits"]
     assert hits > 0

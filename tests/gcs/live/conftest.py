@@ -14,18 +14,9 @@ from typing import Any
 import pytest
 
 from gcs.simulate import simulate
+from tests.gcs.smoke_flow import FLOW, SMOKE
 from uav_agent.config import load_scenario
 
-SMOKE = Path(__file__).resolve().parents[3] / "scenarios" / "smoke.yaml"
-FLOW = [
-    "swarm.uavs=6",
-    "targets.positions_m=[[3000,800]]",  # 600 m from the BS: found, and a flow, within 150 s
-    "run.duration_s=150",
-    "run.metrics_start_s=50",
-    "run.metrics_end_s=150",
-    "failures.window_start_s=50",
-    "failures.window_end_s=150",
-]
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [
     "--headless",

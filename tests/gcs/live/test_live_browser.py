@@ -12,7 +12,8 @@ from typing import Any
 import aiohttp
 
 from gcs.live.replay import REPLAY_FILE, read_replay
-from tests.gcs.live.conftest import FLOW, SMOKE, WAIT_MS, gcs_process, keep_shot, live_url, stop
+from tests.gcs.live.conftest import WAIT_MS, gcs_process, keep_shot, live_url, stop
+from tests.gcs.smoke_flow import FLOW, SMOKE
 
 
 def test_live_page_follows_the_run(page: Any, tmp_path: Path) -> None:

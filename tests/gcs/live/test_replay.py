@@ -17,7 +17,7 @@ from gcs.live.replay import (
     encode_replay,
     read_replay,
 )
-from tests.gcs.live.conftest import FLOW, SMOKE
+from tests.gcs.smoke_flow import FLOW, SMOKE
 from uav_agent.config import load_scenario
 
 
