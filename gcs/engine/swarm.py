@@ -34,6 +34,7 @@ from fw_sim.autopilot.vehicle import SimVehicle, Target
 from fw_sim.geo import GeoFrame
 from fw_sim.model.fleet import Fleet
 from gcs.engine.channel import DataChannel
+from gcs.engine.interrupt import StopRequest, ctrl_c_requests_stop
 from gcs.engine.radio import RangeGate
 from gcs.engine.world import airframe_params, battery_params, draw_world
 from gcs.metrics import SeedMetrics, SwarmMetricsRecorder
@@ -188,13 +189,8 @@ class SwarmEngine:
         s = self.scenario
         fleet = self.fleet
         end = s.run.duration_s if until is None else min(until, s.run.duration_s)
-        dt = fleet.dt
-        steps = round(end / dt)
-        tel_every = max(1, round(self.options.telemetry_period_s / dt))
-        sample_every = max(1, round(self.options.sample_period_s / dt))
-        progress_every = max(1, round(progress_every_s / dt))
-        mac_s = self.params.radio.mac_frame_s
-        partial = False
+        steps = round(end / fleet.dt)
+        progress_every = max(1, round(progress_every_s / fleet.dt))
         if fleet.steps == 0:
             if self.options.script is not None:
                 self._apply_script(0.0)
@@ -206,41 +202,57 @@ class SwarmEngine:
             if self.observer is not None:
                 self.observer(self, 0.0)
         try:
-            # Resumable: run(until=a) then run(until=b) is the same as run(until=b).
-            for k in range(fleet.steps + 1, steps + 1):
-                fleet.step()
-                t = k * dt
-                if self.options.script is not None:
-                    self._apply_script(t)
-                self._sync_truth()
-                # The TDMA frames of (t - dt, t]. The planes have moved to t already: within a
-                # step the channel uses those positions. Timers run once a step, after the
-                # agents have heard their autopilots (a timer never sees stale telemetry).
-                last = math.floor(t / mac_s + 1e-9)
-                for f in range(self._mac_done + 1, last + 1):
-                    self._mac_frame(f * mac_s)
-                self._mac_done = last
-                if k % tel_every == 0:
-                    # The autopilots fly GUIDED targets: nothing of theirs needs a check
-                    # between two telemetry instants (AUTO missions are fw_sim's business)
-                    # but a death, which only a plane the fleet no longer keeps alive has.
-                    for i in np.flatnonzero(~fleet.alive).tolist():
-                        self.vehicles[i].update(t)
-                    self._sense_and_tell(t)
-                self._run_timers(t)
-                if k % sample_every == 0:
-                    self.recorder.on_sample(
-                        t, self._uav_positions(), self.alive[1:].copy(), self._searching()
-                    )
-                    self._maybe_snapshot(t)
-                    if self.observer is not None:
-                        self.observer(self, t)
-                if progress is not None and k % progress_every == 0:
-                    progress(t)
+            with ctrl_c_requests_stop() as stop:
+                partial = self._loop(steps, progress, progress_every, stop)
         except KeyboardInterrupt:
             partial = True
+        if partial:
             log.warning("seed %d stopped at t = %.1f s: results are partial", self.seed, fleet.time)
         return self._result(partial)
+
+    def _loop(
+        self, steps: int, progress: Progress | None, progress_every: int, stop: StopRequest
+    ) -> bool:
+        """Steps up to ``steps``; True when a Ctrl-C came (the steps stop at the next one)."""
+        fleet = self.fleet
+        dt = fleet.dt
+        tel_every = max(1, round(self.options.telemetry_period_s / dt))
+        sample_every = max(1, round(self.options.sample_period_s / dt))
+        mac_s = self.params.radio.mac_frame_s
+        # Resumable: run(until=a) then run(until=b) is the same as run(until=b).
+        for k in range(fleet.steps + 1, steps + 1):
+            if stop.requested:
+                return True
+            fleet.step()
+            t = k * dt
+            if self.options.script is not None:
+                self._apply_script(t)
+            self._sync_truth()
+            # The TDMA frames of (t - dt, t]. The planes have moved to t already: within a
+            # step the channel uses those positions. Timers run once a step, after the
+            # agents have heard their autopilots (a timer never sees stale telemetry).
+            last = math.floor(t / mac_s + 1e-9)
+            for f in range(self._mac_done + 1, last + 1):
+                self._mac_frame(f * mac_s)
+            self._mac_done = last
+            if k % tel_every == 0:
+                # The autopilots fly GUIDED targets: nothing of theirs needs a check
+                # between two telemetry instants (AUTO missions are fw_sim's business)
+                # but a death, which only a plane the fleet no longer keeps alive has.
+                for i in np.flatnonzero(~fleet.alive).tolist():
+                    self.vehicles[i].update(t)
+                self._sense_and_tell(t)
+            self._run_timers(t)
+            if k % sample_every == 0:
+                self.recorder.on_sample(
+                    t, self._uav_positions(), self.alive[1:].copy(), self._searching()
+                )
+                self._maybe_snapshot(t)
+                if self.observer is not None:
+                    self.observer(self, t)
+            if progress is not None and k % progress_every == 0:
+                progress(t)
+        return stop.requested
 
     def _result(self, partial: bool) -> EngineResult:
         t = self.fleet.time

@@ -1,0 +1,63 @@
+"""Ctrl-C stops the engine at the next step, even when it lands where Python loses it."""
+
+from __future__ import annotations
+
+import signal
+import weakref
+from typing import Any
+
+import pytest
+
+from gcs.engine import SwarmEngine
+from gcs.engine.interrupt import ctrl_c_requests_stop
+from tests.gcs.smoke_flow import FLOW, SMOKE
+from uav_agent.config import load_scenario
+
+STOP_AT_S = 20.0
+
+
+class _Litter:
+    """Garbage whose finaliser runs in the middle of a step (as the collector's would)."""
+
+
+def _ctrl_c_in_a_finaliser(engine: SwarmEngine, t: float) -> None:
+    if t == STOP_AT_S:
+        litter = _Litter()
+        weakref.finalize(litter, signal.raise_signal, signal.SIGINT)
+        # With Python's own handler, the KeyboardInterrupt raised in the finaliser is printed
+        # as "Exception ignored" and lost: the run went on to its end.
+        del litter
+
+
+def test_a_ctrl_c_inside_a_finaliser_still_stops_the_run_at_the_next_step() -> None:
+    scenario = load_scenario(SMOKE, FLOW)
+    engine = SwarmEngine(scenario, 1, observer=_ctrl_c_in_a_finaliser)
+    result = engine.run()
+    assert result.partial
+    assert STOP_AT_S <= engine.fleet.time <= STOP_AT_S + engine.fleet.dt + 1e-9
+    # Python's handler is back once the engine stops.
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_second_ctrl_c_raises_at_once() -> None:
+    with ctrl_c_requests_stop() as stop:
+        signal.raise_signal(signal.SIGINT)
+        assert stop.requested
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)
+
+
+def test_another_handler_is_left_alone() -> None:
+    seen: list[int] = []
+
+    def mine(signum: int, _frame: Any) -> None:
+        seen.append(signum)
+
+    previous = signal.signal(signal.SIGINT, mine)
+    try:
+        with ctrl_c_requests_stop() as stop:
+            signal.raise_signal(signal.SIGINT)
+        assert seen == [signal.SIGINT] and not stop.requested
+        assert signal.getsignal(signal.SIGINT) is mine
+    finally:
+        signal.signal(signal.SIGINT, previous)
