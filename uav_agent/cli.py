@@ -27,7 +27,7 @@ from uav_agent.adapters.zenoh_sync import SyncClient
 from uav_agent.config import Scenario, ScenarioError, load_scenario
 from uav_agent.core.io import Record
 from uav_agent.process import AgentProcess
-from uav_agent.security.keys import KeyFileError, RunKey, read_key_file
+from uav_agent.security.keys import KeyFileError, RunKey, read_key_file, read_signing_key_file
 
 log = logging.getLogger("uav_agent")
 records_log = logging.getLogger("uav_agent.records")
@@ -273,12 +273,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulated seconds to run (default: the scenario's run.duration_s)",
     )
     p.add_argument("--seed", type=int, default=0, metavar="N", help="run seed (default 0)")
-    p.add_argument(
+    signing = p.add_mutually_exclusive_group()
+    signing.add_argument(
+        "--signing-key-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="MAVLink 2 signing key: a mode-0600 file holding 64 hex digits (default: unsigned)",
+    )
+    signing.add_argument(
         "--signing-key",
         type=_signing_key,
         default=None,
         metavar="HEX",
-        help="MAVLink 2 signing key, 32 bytes as 64 hex digits (default: unsigned)",
+        help="the signing key itself, 64 hex digits; every process on the host can read a "
+        "command line: prefer --signing-key-file",
     )
     p.add_argument(
         "--connect-timeout",
@@ -331,6 +340,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     try:
         key = read_key_file(args.key_file)
+        signing_key = (
+            args.signing_key
+            if args.signing_key_file is None
+            else read_signing_key_file(args.signing_key_file)
+        )
     except KeyFileError as err:
         print(f"uav-agent: {err}", file=sys.stderr)
         return EXIT_USAGE
@@ -343,7 +357,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         speedup=args.speedup,
         duration_s=args.duration,
         seed=args.seed,
-        signing_key=args.signing_key,
+        signing_key=signing_key,
         connect_timeout_s=args.connect_timeout,
         lockstep=args.lockstep,
         phase_timeout_s=args.phase_timeout,

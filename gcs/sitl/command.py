@@ -16,6 +16,7 @@ from tqdm import tqdm
 from gcs.results.atomic import OutDirError, prepare_out_dir
 from gcs.results.status import exit_code, run_status
 from uav_agent.config import ScenarioError, load_scenario
+from uav_agent.security.keys import KeyFileError, read_signing_key_file
 
 RUN_EPILOG = """\
 examples:
@@ -95,11 +96,21 @@ def add_run_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
         "loopback port); agents on another host join with --zenoh tcp/HOST:PORT",
     )
     run.add_argument("--base-port", type=int, default=None, help="fw-sim's first vehicle UDP port")
-    run.add_argument(
+    signing = run.add_mutually_exclusive_group()
+    signing.add_argument(
+        "--signing-key-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="MAVLink 2 signing for fw-sim and every agent: a mode-0600 file holding the key "
+        "as 64 hex digits (the children get it by path, never on a command line)",
+    )
+    signing.add_argument(
         "--signing-key",
         default=None,
         metavar="HEX",
-        help="MAVLink 2 signing key (64 hex digits) for fw-sim and every agent",
+        help="the signing key itself, 64 hex digits; every process on the host can read a "
+        "command line: prefer --signing-key-file",
     )
     run.add_argument(
         "--full-telemetry",
@@ -125,7 +136,12 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
     except ScenarioError as exc:
         return refuse(str(exc))
     key = None
-    if args.signing_key is not None:
+    if args.signing_key_file is not None:
+        try:
+            key = read_signing_key_file(args.signing_key_file)
+        except KeyFileError as exc:
+            return refuse(f"--signing-key-file: {exc}")
+    elif args.signing_key is not None:
         try:
             key = bytes.fromhex(args.signing_key)
         except ValueError:

@@ -74,7 +74,12 @@ from uav_agent.core.io import Record
 from uav_agent.core.params import agent_params_from_scenario
 from uav_agent.core.seeds import node_seeds
 from uav_agent.radio.ledger import PacketLedger
-from uav_agent.security.keys import RunKey, write_key_file, write_zenoh_dictionary
+from uav_agent.security.keys import (
+    RunKey,
+    write_key_file,
+    write_signing_key_file,
+    write_zenoh_dictionary,
+)
 from uav_agent.security.replay import auth_rejected
 from uav_agent.sitl.holdback import Holdback
 from uav_agent.sitl.node_driver import NodeDriver
@@ -301,6 +306,10 @@ class _Runner:
         write_key_file(key_file, self.key)
         users = self.private / "zenoh-users"
         write_zenoh_dictionary(users, self.key)
+        # By path only: a key on a command line is readable by every process on the host.
+        signing_file = self.private / "mavlink.key"
+        if o.signing_key is not None:
+            write_signing_key_file(signing_file, o.signing_key)
         self.router = open_router(endpoint, dictionary_file=users)
         self.sync = SyncServer(self.router, key=self.key, nodes=range(1, self.n + 1))
         radius = self.params.radio_range_m
@@ -356,7 +365,7 @@ class _Runner:
             "WARNING",
         ]
         if o.signing_key is not None:
-            fw_argv += ["--signing-key", o.signing_key.hex()]
+            fw_argv += ["--signing-key-file", str(signing_file)]
         self.children.start("fw-sim", fw_argv, self.sitl_dir / "fw_sim.log")
         info = self._wait_ready(ready, o.connect_timeout_s)
         ports = [int(p) for p in info["ports"]]
@@ -397,7 +406,7 @@ class _Runner:
                 o.agent_log_level,
             ]
             if o.signing_key is not None:
-                argv += ["--signing-key", o.signing_key.hex()]
+                argv += ["--signing-key-file", str(signing_file)]
             if not o.full_telemetry:
                 argv.append("--lean-streams")
             self.children.start_agent(

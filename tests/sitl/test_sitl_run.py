@@ -3,6 +3,7 @@ loopback, the ground station in this process (``gcs.sitl.run``)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -169,8 +170,13 @@ def test_a_signed_run_flies_and_a_crash_still_kills_its_signed_vehicle(tmp_path:
     key = bytes(range(32))
     killed: list[int] = []
 
+    cmdlines: list[bytes] = []
+
     def progress(st: LiveStatus) -> None:
         if st.t >= 10.0 and not killed and "uav004" in st.pids:
+            for pid in st.pids.values():
+                with contextlib.suppress(OSError):
+                    cmdlines.append(Path(f"/proc/{pid}/cmdline").read_bytes())
             killed.append(st.pids["uav004"])
             os.kill(st.pids["uav004"], signal.SIGKILL)
 
@@ -178,6 +184,8 @@ def test_a_signed_run_flies_and_a_crash_still_kills_its_signed_vehicle(tmp_path:
         _scenario(20.0), SitlOptions(out_dir=out, seed=1, signing_key=key), progress
     ).run()
     assert not result.partial and killed
+    # The children got the key by path: no command line on the host shows it.
+    assert cmdlines and not any(key.hex().encode() in c for c in cmdlines)
     counters = _metrics(out)["extra"]["counters"]["1"]
     assert counters["process_telemetry"] >= 4 * 90  # every UAV heard its autopilot
     assert counters.get("mavlink_frames_bad_signature", 0) == 0

@@ -27,7 +27,11 @@ from uav_agent.security import (
     read_key_file,
     write_key_file,
 )
-from uav_agent.security.keys import write_zenoh_dictionary
+from uav_agent.security.keys import (
+    read_signing_key_file,
+    write_signing_key_file,
+    write_zenoh_dictionary,
+)
 from uav_agent.sitl.holdback import Holdback
 from uav_agent.sitl.protocol import (
     SEAL_SIZE,
@@ -171,6 +175,51 @@ def test_uav_agent_refuses_a_readable_key_file_with_one_line(tmp_path: Path) -> 
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and str(path) in lines[0] and "0644" in lines[0]
+
+
+def test_the_signing_key_file_round_trips_and_has_the_key_file_s_checks(tmp_path: Path) -> None:
+    path = tmp_path / "mavlink.key"
+    write_signing_key_file(path, bytes(range(32)))
+    assert path.stat().st_mode & 0o777 == 0o600
+    assert read_signing_key_file(path) == bytes(range(32))
+    os.chmod(path, 0o644)
+    with pytest.raises(KeyFileError, match="chmod 600"):
+        read_signing_key_file(path)
+    with pytest.raises(ValueError, match="32 bytes"):
+        write_signing_key_file(tmp_path / "short.key", bytes(16))
+
+
+def test_uav_agent_refuses_a_readable_signing_key_file_with_one_line(tmp_path: Path) -> None:
+    key_file = tmp_path / "run.key"
+    write_key_file(key_file, KEY)
+    signing = tmp_path / "mavlink.key"
+    write_signing_key_file(signing, bytes(32))
+    os.chmod(signing, 0o640)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "uav_agent.cli",
+            "--sysid",
+            "1",
+            "--mavlink",
+            "udpout:127.0.0.1:9",
+            "--scenario",
+            "scenarios/smoke.yaml",
+            "--key-file",
+            str(key_file),
+            "--signing-key-file",
+            str(signing),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=REPO,
+        check=False,
+    )
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(signing) in lines[0] and "0640" in lines[0]
 
 
 def test_the_new_key_command_writes_a_private_key(tmp_path: Path) -> None:

@@ -32,6 +32,7 @@ import numpy as np
 # Re-exported: routing's callers take the formula from here, as before it moved below.
 from uav_agent.mobility.link_lifetime import REL_SPEED_SQ_EPS as REL_SPEED_SQ_EPS
 from uav_agent.mobility.link_lifetime import link_lifetime as link_lifetime
+from uav_agent.routing.k_paths import shortest_simple_paths
 
 if TYPE_CHECKING:
     import networkx as nx
@@ -452,11 +453,12 @@ def pipe_routes(
     path gives ``[]``.
 
     ``limit`` bounds the search to that many paths, fewest hops first (Yen's algorithm,
-    ``networkx.shortest_simple_paths``). Why: a dense pipe around a long route holds
-    hundreds of thousands of paths within the slack, and listing them all costs seconds per
-    Notify_Source; the cost of eq. 4 grows with HC, so the best routes are among the
-    shortest. Among paths of the same hop count at the limit, Yen's order (deterministic for
-    a graph built in a deterministic order) decides which are kept. None: every path.
+    :func:`~uav_agent.routing.k_paths.shortest_simple_paths`, networkx's order). Why: a
+    dense pipe around a long route holds hundreds of thousands of paths within the slack,
+    and listing them all costs seconds per Notify_Source; the cost of eq. 4 grows with HC,
+    so the best routes are among the shortest. Among paths of the same hop count at the
+    limit, Yen's order (deterministic for a graph built in a deterministic order) decides
+    which are kept. None: every path.
 
     Raises:
         ValueError: ``source == dest``, ``hc_slack < 0`` or ``limit < 1``.
@@ -479,8 +481,9 @@ def pipe_routes(
         ]
     else:
         paths = []
-        for p in nx.shortest_simple_paths(graph, source, dest):
-            if len(p) - 1 > hc_min + hc_slack or len(paths) >= limit:
+        adjacency = {n: list(nbrs) for n, nbrs in graph.adjacency()}
+        for p in shortest_simple_paths(adjacency, source, dest, hc_min + hc_slack):
+            if len(paths) >= limit:
                 break
             paths.append(tuple(p))
     return sorted(paths, key=lambda p: (len(p), p))

@@ -9,6 +9,9 @@ others may read. The file holds the key as 64 hexadecimal digits and a newline.
 Derived with HMAC-SHA256 under the run key, one label each, so that no two uses share a
 key: the MAC key of the mesh and the run control (:attr:`RunKey.mac_key`) and the Zenoh
 router's user password (:attr:`RunKey.zenoh_password`).
+
+The MAVLink 2 signing key between an agent and its autopilot is a separate secret in the
+same file format (:func:`read_signing_key_file`): ``gcs run`` writes it beside the run key.
 """
 
 from __future__ import annotations
@@ -121,3 +124,18 @@ def read_key_file(path: Path) -> RunKey:
         return RunKey.from_hex(text)
     except ValueError as err:
         raise KeyFileError(f"key file {path}: {err}") from None
+
+
+def write_signing_key_file(path: Path, key: bytes) -> None:
+    """A new mode-0600 file holding a MAVLink 2 signing key (32 bytes) as 64 hex digits,
+    the format :func:`read_signing_key_file` and ``fw-sim --signing-key-file`` read."""
+    if len(key) != KEY_SIZE:
+        raise ValueError(f"signing key must be {KEY_SIZE} bytes, got {len(key)}")
+    _write_private(path, key.hex() + "\n")
+
+
+def read_signing_key_file(path: Path) -> bytes:
+    """The MAVLink 2 signing key in ``path``, with the run key file's checks (mode 0600, a
+    regular file, 64 hexadecimal digits): a key on a command line is visible to every
+    process on the host (``/proc/PID/cmdline``), a key in such a file is not."""
+    return bytes.fromhex(read_key_file(path).hex())
