@@ -8,11 +8,13 @@ was measured, marked partial.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import multiprocessing as mp
 import os
 import queue
+import signal
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -22,6 +24,7 @@ from typing import Any
 from tqdm import tqdm
 
 from gcs.engine import EngineResult, run_seed
+from gcs.engine.interrupt import Terminated
 from gcs.live.replay import REPLAY_FILE, FrameSink, ReplayRecorder, write_replay
 from gcs.results import write_results
 from gcs.results.atomic import atomic_write_text
@@ -233,15 +236,28 @@ def _run_pool(
                     results[seed] = r
                     interrupted |= r.partial
                 _drain_progress(q, bar)
-            except KeyboardInterrupt:
-                # Workers got the same SIGINT: each stops and returns what it measured;
-                # seeds not yet started are dropped.
+            except KeyboardInterrupt as stop:
+                # A Ctrl-C reached the workers too (the terminal's process group): each
+                # stops and returns what it measured; seeds not yet started are dropped. A
+                # SIGTERM came to this process alone: pass it on as the Ctrl-C it stands for.
                 interrupted = True
                 for f in pending:
                     f.cancel()
+                if isinstance(stop, Terminated):
+                    _interrupt_workers(pool)
     _drain_progress(q, bar)
     q.close()
     return interrupted
+
+
+def _interrupt_workers(pool: ProcessPoolExecutor) -> None:
+    # ProcessPoolExecutor keeps its worker processes in _processes (since Python 3.2); no
+    # public way to signal them.
+    processes = getattr(pool, "_processes", None) or {}
+    for proc in list(processes.values()):
+        if proc.pid is not None and proc.is_alive():
+            with contextlib.suppress(OSError):
+                os.kill(proc.pid, signal.SIGINT)
 
 
 def _drain_progress(q: Any, bar: Any) -> None:

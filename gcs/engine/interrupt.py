@@ -7,6 +7,10 @@ went on to its end as if nobody had pressed Ctrl-C. And an interrupt that does p
 can leave a step half done. So while the engine runs, SIGINT only sets a flag, which the
 loop reads between steps: the stop is never lost and a step is never cut in two. A second
 Ctrl-C raises ``KeyboardInterrupt`` at once, for a user who will not wait for the step.
+
+SIGTERM (a batch scheduler's or a launcher's stop) does what Ctrl-C does where a command
+asked for it with :func:`sigterm_as_ctrl_c`: it raises :class:`Terminated` (a
+``KeyboardInterrupt``) outside the engine and sets the same flag inside it.
 """
 
 from __future__ import annotations
@@ -17,7 +21,29 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
 
-__all__ = ["StopRequest", "ctrl_c_requests_stop"]
+__all__ = ["StopRequest", "Terminated", "ctrl_c_requests_stop", "sigterm_as_ctrl_c"]
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised as Ctrl-C is (so every ``except KeyboardInterrupt`` stops cleanly)."""
+
+
+def _raise_terminated(_signum: int, _frame: FrameType | None) -> None:
+    raise Terminated
+
+
+@contextmanager
+def sigterm_as_ctrl_c() -> Iterator[None]:
+    """Within the block, SIGTERM stops the command as Ctrl-C does: partial results written,
+    exit 130, instead of the default death that writes nothing. Main thread only."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 class StopRequest:
@@ -34,20 +60,27 @@ class StopRequest:
 
 @contextmanager
 def ctrl_c_requests_stop() -> Iterator[StopRequest]:
-    """Within the block, SIGINT sets ``requested`` instead of raising.
+    """Within the block, SIGINT (and SIGTERM under :func:`sigterm_as_ctrl_c`) sets
+    ``requested`` instead of raising.
 
-    Only where Python's own handler is installed and only in the main thread (the only one
-    that may set a handler): elsewhere the request is never set and whoever installed the
-    other handler (or, off the main thread, nobody) decides what Ctrl-C does."""
+    Only where the handler is one that raises ``KeyboardInterrupt`` (Python's own for SIGINT)
+    and only in the main thread (the only one that may set a handler): elsewhere the request
+    is never set and whoever installed the other handler (or, off the main thread, nobody)
+    decides what the signal does."""
     request = StopRequest()
-    if (
-        threading.current_thread() is not threading.main_thread()
-        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
-    ):
+    if threading.current_thread() is not threading.main_thread():
         yield request
         return
-    previous = signal.signal(signal.SIGINT, request.handle)
+    ours = {
+        signal.SIGINT: signal.default_int_handler,  # Python's: raises KeyboardInterrupt
+        signal.SIGTERM: _raise_terminated,  # sigterm_as_ctrl_c's
+    }
+    previous = {}
+    for signum, raising in ours.items():
+        if signal.getsignal(signum) is raising:
+            previous[signum] = signal.signal(signum, request.handle)
     try:
         yield request
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)

@@ -1,9 +1,16 @@
-"""Ctrl-C stops the engine at the next step, even when it lands where Python loses it."""
+"""Ctrl-C stops the engine at the next step, even when it lands where Python loses it; SIGTERM
+stops ``gcs simulate`` as Ctrl-C does."""
 
 from __future__ import annotations
 
+import json
+import os
 import signal
+import subprocess
+import sys
+import time
 import weakref
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -14,6 +21,7 @@ from tests.gcs.smoke_flow import FLOW, SMOKE
 from uav_agent.config import load_scenario
 
 STOP_AT_S = 20.0
+REPO = Path(__file__).resolve().parents[2]
 
 
 class _Litter:
@@ -61,3 +69,33 @@ def test_another_handler_is_left_alone() -> None:
         assert signal.getsignal(signal.SIGINT) is mine
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_sigterm_stops_gcs_simulate_as_ctrl_c_does(tmp_path: Path, jobs: int) -> None:
+    out = tmp_path / "run"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    proc = subprocess.Popen(
+        [
+            sys.executable, "-m", "gcs.cli", "simulate", str(SMOKE), "--quiet",
+            "--seeds", str(jobs), "--jobs", str(jobs), "--out", str(out),
+            "--set", "run.duration_s=3000", "--set", "run.metrics_end_s=3000",
+        ],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
+    try:
+        # The results folder's scenario.yaml is the first thing simulate writes.
+        while not (out / "scenario.yaml").exists() and proc.poll() is None:
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    doc = json.loads((out / "metrics.json").read_text())
+    assert (doc["status"], doc["partial"]) == ("partial", True)
+    assert [r["code"] for r in doc["reasons"]][:1] == ["interrupted"]
+    assert "Traceback" not in err
