@@ -16,7 +16,7 @@ from tqdm import tqdm
 from gcs.results.atomic import OutDirError, prepare_out_dir
 from gcs.results.status import exit_code, run_status
 from uav_agent.config import ScenarioError, load_scenario
-from uav_agent.security.keys import KeyFileError, read_signing_key_file
+from uav_agent.security.keys import KeyFileError, read_key_file, read_signing_key_file
 
 RUN_EPILOG = """\
 examples:
@@ -96,6 +96,15 @@ def add_run_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
         "loopback port); agents on another host join with --zenoh tcp/HOST:PORT",
     )
     run.add_argument("--base-port", type=int, default=None, help="fw-sim's first vehicle UDP port")
+    run.add_argument(
+        "--key-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="use the run key in FILE (mode 0600, 64 hex digits; `python -m "
+        "uav_agent.security new-key FILE` makes one) instead of a fresh one, e.g. for "
+        "agents on other hosts that hold a copy (docs/sitl.md)",
+    )
     signing = run.add_mutually_exclusive_group()
     signing.add_argument(
         "--signing-key-file",
@@ -135,6 +144,12 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
         scenario = load_scenario(args.scenario, overrides)
     except ScenarioError as exc:
         return refuse(str(exc))
+    run_key = None
+    if args.key_file is not None:
+        try:
+            run_key = read_key_file(args.key_file)
+        except KeyFileError as exc:
+            return refuse(f"--key-file: {exc}")
     key = None
     if args.signing_key_file is not None:
         try:
@@ -181,6 +196,7 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
         zenoh_endpoint=args.zenoh,
         base_port=args.base_port,
         signing_key=key,
+        run_key=run_key,
         full_telemetry=args.full_telemetry,
         observer=frames.observe,
     )

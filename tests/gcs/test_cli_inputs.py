@@ -141,3 +141,20 @@ def test_gcs_run_refuses_a_zenoh_endpoint_it_cannot_listen_on(tmp_path: Path) ->
         line = refused("run", SITL, "--zenoh", f"tcp/127.0.0.1:{port}", "--out", str(out))
     assert line.startswith(f"--zenoh: cannot listen on 127.0.0.1:{port}: ")
     assert not out.exists()
+
+
+def test_gcs_run_refuses_key_files_others_may_read_or_that_hold_no_key(tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    readable = tmp_path / "run.key"
+    readable.write_text("ab" * 32 + "\n")
+    readable.chmod(0o644)
+    for option in ("--key-file", "--signing-key-file"):
+        line = refused("run", SITL, option, str(readable), "--out", str(out))
+        assert line.startswith(f"{option}: key file {readable}: mode 0644")
+    short = tmp_path / "short.key"
+    short.write_text("ab" * 16 + "\n")
+    short.chmod(0o600)
+    assert refused("run", SITL, "--key-file", str(short), "--out", str(out)).startswith(
+        f"--key-file: key file {short}: "
+    )
+    assert not out.exists()

@@ -203,3 +203,27 @@ def test_an_outsider_is_refused_or_dropped_and_changes_nothing(tmp_path: Path) -
     # The key's private directory is gone with the run.
     assert key_files and not any(path.parent.exists() for path in key_files)
     print({k: v for k, v in sorted(counters.items()) if "auth_" in k})
+
+
+def test_gcs_run_key_file_becomes_the_run_s_key(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import gcs.sitl.run
+    from gcs import cli
+    from uav_agent.security import write_key_file
+
+    path = tmp_path / "shared.key"
+    write_key_file(path, KEY)
+    taken: list[RunKey | None] = []
+
+    class Recorder:
+        def __init__(self, _scenario: Any, options: SitlOptions, _progress: Any) -> None:
+            taken.append(options.run_key)
+
+        def run(self) -> None:
+            raise gcs.sitl.run.SitlError("recorded; nothing started")
+
+    monkeypatch.setattr(gcs.sitl.run, "SitlRun", Recorder)
+    argv = ["run", SCENARIO, "--key-file", str(path), "--out", str(tmp_path / "r"), "--quiet"]
+    assert cli.main(argv) == 1
+    assert taken == [KEY]
