@@ -51,6 +51,21 @@ def unpack_codes(data: bytes, n_codes: int) -> NDArray[np.uint8]:
     return result
 
 
+def _header_ms(name: str, codes: NDArray[np.integer], node_id: int, send_time_s: float) -> int:
+    """The checks both shares' headers need before encoding; the send time in ms."""
+    if codes.ndim != 2:
+        raise WireFormatError(f"{name}.codes: shape {codes.shape} not 2-D")
+    ny, nx = codes.shape
+    if not (1 <= nx <= 255 and 1 <= ny <= 255):
+        raise WireFormatError(f"{name}.codes: shape {codes.shape} out of 1..255")
+    if not 0 <= node_id <= 0xFFFF:
+        raise WireFormatError(f"{name}.node_id: {node_id} out of range 0..65535")
+    ms = round(send_time_s * 1000.0)
+    if not 0 <= ms <= 0xFFFFFFFF:
+        raise WireFormatError(f"{name}.send_time: {send_time_s} s out of range")
+    return ms
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class PheromoneMapShare:
     """A node's whole map as 6-bit codes, ``codes[iy, ix]``."""
@@ -60,16 +75,10 @@ class PheromoneMapShare:
     codes: NDArray[np.uint8]
 
     def encode(self) -> bytes:
-        ny, nx = self.codes.shape
-        if not (1 <= nx <= 255 and 1 <= ny <= 255):
-            raise WireFormatError(f"{_NAME}.codes: shape {self.codes.shape} out of 1..255")
+        ms = _header_ms(_NAME, self.codes, self.node_id, self.send_time_s)
         if int(self.codes.max(initial=0)) > 63:
             raise WireFormatError(f"{_NAME}.codes: values must be 0..63")
-        if not 0 <= self.node_id <= 0xFFFF:
-            raise WireFormatError(f"{_NAME}.node_id: {self.node_id} out of range 0..65535")
-        ms = round(self.send_time_s * 1000.0)
-        if not 0 <= ms <= 0xFFFFFFFF:
-            raise WireFormatError(f"{_NAME}.send_time: {self.send_time_s} s out of range")
+        ny, nx = self.codes.shape
         body = _FIXED.pack(self.node_id, ms, nx, ny) + pack_codes(self.codes)
         return frame(PacketType.PHEROMONE_MAP, body)
 
@@ -128,19 +137,11 @@ class WidePheromoneMapShare:
     def encode(self) -> bytes:
         if self.bits not in WIDE_BITS:
             raise WireFormatError(f"{_WIDE_NAME}.bits: {self.bits} not in {WIDE_BITS}")
-        if self.codes.ndim != 2:
-            raise WireFormatError(f"{_WIDE_NAME}.codes: shape {self.codes.shape} not 2-D")
-        ny, nx = self.codes.shape
-        if not (1 <= nx <= 255 and 1 <= ny <= 255):
-            raise WireFormatError(f"{_WIDE_NAME}.codes: shape {self.codes.shape} out of 1..255")
+        ms = _header_ms(_WIDE_NAME, self.codes, self.node_id, self.send_time_s)
         top = (1 << self.bits) - 1
         if int(self.codes.max(initial=0)) > top or int(self.codes.min(initial=0)) < 0:
             raise WireFormatError(f"{_WIDE_NAME}.codes: values must be 0..{top}")
-        if not 0 <= self.node_id <= 0xFFFF:
-            raise WireFormatError(f"{_WIDE_NAME}.node_id: {self.node_id} out of range 0..65535")
-        ms = round(self.send_time_s * 1000.0)
-        if not 0 <= ms <= 0xFFFFFFFF:
-            raise WireFormatError(f"{_WIDE_NAME}.send_time: {self.send_time_s} s out of range")
+        ny, nx = self.codes.shape
         dtype = ">u1" if self.bits == 8 else ">u2"
         body = (
             _WIDE_FIXED.pack(self.node_id, ms, nx, ny, self.bits)
