@@ -148,33 +148,25 @@ def test_the_zenoh_dictionary_is_private(tmp_path: Path) -> None:
     assert path.read_text() == f"swarm:{KEY.zenoh_password}\n"
 
 
+def _uav_agent_refusal(*args: str) -> str:
+    """``uav-agent ARGS`` (an autopilot nobody answers on): its one line of refusal."""
+    done = subprocess.run(
+        [sys.executable, "-m", "uav_agent.cli", "--sysid", "1",
+         "--mavlink", "udpout:127.0.0.1:9", "--scenario", "scenarios/smoke.yaml", *args],
+        capture_output=True, text=True, timeout=60, cwd=REPO, check=False,
+    )  # fmt: skip
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    return lines[0]
+
+
 def test_uav_agent_refuses_a_readable_key_file_with_one_line(tmp_path: Path) -> None:
     path = tmp_path / "run.key"
     write_key_file(path, KEY)
     os.chmod(path, 0o644)
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "uav_agent.cli",
-            "--sysid",
-            "1",
-            "--mavlink",
-            "udpout:127.0.0.1:9",
-            "--scenario",
-            "scenarios/smoke.yaml",
-            "--key-file",
-            str(path),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        cwd=REPO,
-        check=False,
-    )
-    assert done.returncode == 2
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and str(path) in lines[0] and "0644" in lines[0]
+    line = _uav_agent_refusal("--key-file", str(path))
+    assert str(path) in line and "0644" in line
 
 
 def test_the_signing_key_file_round_trips_and_has_the_key_file_s_checks(tmp_path: Path) -> None:
@@ -195,31 +187,8 @@ def test_uav_agent_refuses_a_readable_signing_key_file_with_one_line(tmp_path: P
     signing = tmp_path / "mavlink.key"
     write_signing_key_file(signing, bytes(32))
     os.chmod(signing, 0o640)
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "uav_agent.cli",
-            "--sysid",
-            "1",
-            "--mavlink",
-            "udpout:127.0.0.1:9",
-            "--scenario",
-            "scenarios/smoke.yaml",
-            "--key-file",
-            str(key_file),
-            "--signing-key-file",
-            str(signing),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        cwd=REPO,
-        check=False,
-    )
-    assert done.returncode == 2
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and str(signing) in lines[0] and "0640" in lines[0]
+    line = _uav_agent_refusal("--key-file", str(key_file), "--signing-key-file", str(signing))
+    assert str(signing) in line and "0640" in line
 
 
 def test_the_new_key_command_writes_a_private_key(tmp_path: Path) -> None:
