@@ -270,8 +270,8 @@ def test_a_relay_low_on_energy_leaves_and_the_source_routes_around_it() -> None:
 
 def test_a_relay_route_without_failures_never_breaks_over_1000_s() -> None:
     # 10 UAVs fly BS-CAP; the one that finds the target (1.4 km north of the BS, found at
-    # 178 s with seed 3) sets up a route whose relays circle their points for the rest of
-    # the run: one route, no break, no relay released.
+    # 434 s with seed 4) sets up a route whose two relays circle their points for the rest
+    # of the run: one route, no break, no relay released.
     s = load_scenario(
         Path(__file__).resolve().parents[2] / "scenarios" / "defaults.yaml",
         [
@@ -283,12 +283,12 @@ def test_a_relay_route_without_failures_never_breaks_over_1000_s() -> None:
             "targets.positions_m=[[3000, 1600]]",
             "routing.scheme=relay",
             "radio.data_rate_mbps=1.0",
-            # The mobility this layout was worked out with (the route, not the search, is
-            # under test: the tuning of the distributed rule's margin must not move it).
-            "mobility.planned_range_fraction=1.0",
+            # The published BS-connectivity rule: the route, not the search, is under test,
+            # and the distributed rule's tuning must not move the layout.
+            "mobility.connectivity=oracle",
         ],
     )
-    result = SwarmEngine(s, 3).run()
+    result = SwarmEngine(s, 4).run()
     kinds = [r.kind for r in result.records]
     assert kinds.count("target_found") == 1
     assert kinds.count("route_up") == 1
