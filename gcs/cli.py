@@ -202,8 +202,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     # A batch scheduler's or a launcher's SIGTERM stops a command as Ctrl-C does (partial
     # results written, exit 130) instead of killing it with nothing written.
-    with sigterm_as_ctrl_c():
-        return _dispatch(parser, args)
+    try:
+        with sigterm_as_ctrl_c():
+            return _dispatch(parser, args)
+    except KeyboardInterrupt:
+        # One that came before a command's own handling began (or after it ended): nothing
+        # was measured yet, or it is all written; no traceback either way.
+        print("gcs: interrupted", file=sys.stderr)
+        return 130
 
 
 def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:

@@ -24,7 +24,7 @@ from typing import Any
 from tqdm import tqdm
 
 from gcs.engine import EngineResult, run_seed
-from gcs.engine.interrupt import Terminated
+from gcs.engine.interrupt import Terminated, ctrl_c_requests_stop, restore_raising_handlers
 from gcs.live.replay import REPLAY_FILE, FrameSink, ReplayRecorder, write_replay
 from gcs.results import write_results
 from gcs.results.atomic import atomic_write_text
@@ -52,6 +52,9 @@ class SimulateOutcome:
 def _init_worker(q: Any) -> None:
     global _progress_queue
     _progress_queue = q
+    # Forked while the parent's flag-setting handlers were in place: a worker's signals
+    # are its own engine's business.
+    restore_raising_handlers()
 
 
 def _run_reporting(
@@ -212,16 +215,25 @@ def _run_pool(
     ctx = mp.get_context()
     q = ctx.Queue()
     interrupted = False
-    with ProcessPoolExecutor(
-        max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(q,)
-    ) as pool:
+    # A signal here only sets a flag, read every 0.2 s: raised, it could land in a fork
+    # handler or a finaliser, where Python prints "Exception ignored" and loses it.
+    with (
+        ctrl_c_requests_stop() as stop,
+        ProcessPoolExecutor(
+            max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(q,)
+        ) as pool,
+    ):
         futures: dict[Future[EngineResult], int] = {
             pool.submit(_worker, scenario, seed, replay and seed == seeds[0]): seed
             for seed in seeds
         }
         pending = set(futures)
+        stopping = False
         while pending:
             try:
+                if stop.requested and not stopping:
+                    stopping = interrupted = True
+                    _stop_pool(pool, pending, terminated=stop.signum == signal.SIGTERM)
                 done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
                 for f in done:
                     if f.cancelled():
@@ -236,18 +248,24 @@ def _run_pool(
                     results[seed] = r
                     interrupted |= r.partial
                 _drain_progress(q, bar)
-            except KeyboardInterrupt as stop:
-                # A Ctrl-C reached the workers too (the terminal's process group): each
-                # stops and returns what it measured; seeds not yet started are dropped. A
-                # SIGTERM came to this process alone: pass it on as the Ctrl-C it stands for.
+            except KeyboardInterrupt as exc:  # a second signal: Python's raising again
                 interrupted = True
-                for f in pending:
-                    f.cancel()
-                if isinstance(stop, Terminated):
-                    _interrupt_workers(pool)
+                _stop_pool(pool, pending, terminated=isinstance(exc, Terminated))
     _drain_progress(q, bar)
     q.close()
     return interrupted
+
+
+def _stop_pool(
+    pool: ProcessPoolExecutor, pending: set[Future[EngineResult]], terminated: bool
+) -> None:
+    """Seeds not yet started are dropped; the running ones stop and return what they
+    measured. A Ctrl-C reached the workers too (the terminal's process group); a SIGTERM
+    came to this process alone: pass it on as the Ctrl-C it stands for."""
+    for f in pending:
+        f.cancel()
+    if terminated:
+        _interrupt_workers(pool)
 
 
 def _interrupt_workers(pool: ProcessPoolExecutor) -> None:

@@ -21,7 +21,13 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
 
-__all__ = ["StopRequest", "Terminated", "ctrl_c_requests_stop", "sigterm_as_ctrl_c"]
+__all__ = [
+    "StopRequest",
+    "Terminated",
+    "ctrl_c_requests_stop",
+    "restore_raising_handlers",
+    "sigterm_as_ctrl_c",
+]
 
 
 class Terminated(KeyboardInterrupt):
@@ -47,15 +53,26 @@ def sigterm_as_ctrl_c() -> Iterator[None]:
 
 
 class StopRequest:
-    """Set by the first Ctrl-C while :func:`ctrl_c_requests_stop` is active."""
+    """Set by the first Ctrl-C (or SIGTERM) while :func:`ctrl_c_requests_stop` is active."""
 
     def __init__(self) -> None:
         self.requested = False
+        self.signum: int | None = None
+        """The signal that asked first."""
 
-    def handle(self, _signum: int, _frame: FrameType | None) -> None:
+    def handle(self, signum: int, _frame: FrameType | None) -> None:
         if self.requested:
-            raise KeyboardInterrupt
+            raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
         self.requested = True
+        self.signum = signum
+
+
+def restore_raising_handlers() -> None:
+    """Python's own SIGINT handler and SIGTERM as Ctrl-C, for a process forked while a
+    :func:`ctrl_c_requests_stop` block was active (it inherited a copy of the flag's
+    handler, whose flag nobody reads). Main thread only."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _raise_terminated)
 
 
 @contextmanager
