@@ -191,24 +191,28 @@ class SwarmEngine:
         end = s.run.duration_s if until is None else min(until, s.run.duration_s)
         steps = round(end / fleet.dt)
         progress_every = max(1, round(progress_every_s / fleet.dt))
-        if fleet.steps == 0:
-            if self.options.script is not None:
-                self._apply_script(0.0)
-            self._sense_and_tell(0.0)
-            self.recorder.on_sample(
-                0.0, self._uav_positions(), self.alive[1:].copy(), self._searching()
-            )
-            self._mac_done = 0
-            if self.observer is not None:
-                self.observer(self, 0.0)
         try:
             with ctrl_c_requests_stop() as stop:
+                if fleet.steps == 0:
+                    self._start()
                 partial = self._loop(steps, progress, progress_every, stop)
         except KeyboardInterrupt:
             partial = True
         if partial:
             log.warning("seed %d stopped at t = %.1f s: results are partial", self.seed, fleet.time)
         return self._result(partial)
+
+    def _start(self) -> None:
+        """Time 0: the scripted start, the first telemetry, the first sample and frame."""
+        if self.options.script is not None:
+            self._apply_script(0.0)
+        self._sense_and_tell(0.0)
+        self.recorder.on_sample(
+            0.0, self._uav_positions(), self.alive[1:].copy(), self._searching()
+        )
+        self._mac_done = 0
+        if self.observer is not None:
+            self.observer(self, 0.0)
 
     def _loop(
         self, steps: int, progress: Progress | None, progress_every: int, stop: StopRequest
