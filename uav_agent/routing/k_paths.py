@@ -103,41 +103,16 @@ def _spur(
     forward = [source]
     reverse = [target]
     meet: N | None = None
-    found = False
     levels = 0
-    while forward and reverse and not found:
+    while forward and reverse and meet is None:
         if max_hops is not None and levels >= max_hops:
             return None
         levels += 1
         if len(forward) <= len(reverse):
-            level, forward = forward, []
-            for v in level:
-                for w in adjacency[v]:
-                    if w in ignore_nodes or (v, w) in ignore_edges:
-                        continue
-                    if w not in pred:
-                        forward.append(w)
-                        pred[w] = v
-                    if w in succ:
-                        meet, found = w, True
-                        break
-                if found:
-                    break
+            forward, meet = _expand(adjacency, forward, pred, succ, ignore_nodes, ignore_edges)
         else:
-            level, reverse = reverse, []
-            for v in level:
-                for w in adjacency[v]:
-                    if w in ignore_nodes or (v, w) in ignore_edges:
-                        continue
-                    if w not in succ:
-                        succ[w] = v
-                        reverse.append(w)
-                    if w in pred:
-                        meet, found = w, True
-                        break
-                if found:
-                    break
-    if not found:
+            reverse, meet = _expand(adjacency, reverse, succ, pred, ignore_nodes, ignore_edges)
+    if meet is None:
         return None
     path: list[N] = []
     node: N | None = meet
@@ -149,3 +124,26 @@ def _spur(
         path.insert(0, node)
         node = pred[node]
     return path
+
+
+def _expand(
+    adjacency: Mapping[N, Sequence[N]],
+    level: list[N],
+    seen: dict[N, N | None],
+    other: dict[N, N | None],
+    ignore_nodes: set[N],
+    ignore_edges: set[tuple[N, N]],
+) -> tuple[list[N], N | None]:
+    """One BFS level of one side (``seen``: its parents), in neighbour order: the next
+    level, and the first node the other side has seen (None: they have not met)."""
+    nxt: list[N] = []
+    for v in level:
+        for w in adjacency[v]:
+            if w in ignore_nodes or (v, w) in ignore_edges:
+                continue
+            if w not in seen:
+                seen[w] = v
+                nxt.append(w)
+            if w in other:
+                return nxt, w
+    return nxt, None
