@@ -307,9 +307,11 @@ class _Runner:
         users = self.private / "zenoh-users"
         write_zenoh_dictionary(users, self.key)
         # By path only: a key on a command line is readable by every process on the host.
-        signing_file = self.private / "mavlink.key"
+        signing_argv: list[str] = []
         if o.signing_key is not None:
+            signing_file = self.private / "mavlink.key"
             write_signing_key_file(signing_file, o.signing_key)
+            signing_argv = ["--signing-key-file", str(signing_file)]
         self.router = open_router(endpoint, dictionary_file=users)
         self.sync = SyncServer(self.router, key=self.key, nodes=range(1, self.n + 1))
         radius = self.params.radio_range_m
@@ -364,8 +366,7 @@ class _Runner:
             "--log-level",
             "WARNING",
         ]
-        if o.signing_key is not None:
-            fw_argv += ["--signing-key-file", str(signing_file)]
+        fw_argv += signing_argv
         self.children.start("fw-sim", fw_argv, self.sitl_dir / "fw_sim.log")
         info = self._wait_ready(ready, o.connect_timeout_s)
         ports = [int(p) for p in info["ports"]]
@@ -405,8 +406,7 @@ class _Runner:
                 "--log-level",
                 o.agent_log_level,
             ]
-            if o.signing_key is not None:
-                argv += ["--signing-key-file", str(signing_file)]
+            argv += signing_argv
             if not o.full_telemetry:
                 argv.append("--lean-streams")
             self.children.start_agent(
