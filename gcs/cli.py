@@ -198,7 +198,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level, format="%(levelname)s %(name)s: %(message)s")
-    from gcs.engine.interrupt import sigterm_as_ctrl_c
+    from gcs.interrupt import sigterm_as_ctrl_c
 
     # A batch scheduler's or a launcher's SIGTERM stops a command as Ctrl-C does (partial
     # results written, exit 130) instead of killing it with nothing written.

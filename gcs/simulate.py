@@ -24,7 +24,7 @@ from typing import Any
 from tqdm import tqdm
 
 from gcs.engine import EngineResult, run_seed
-from gcs.engine.interrupt import Terminated, ctrl_c_requests_stop, restore_raising_handlers
+from gcs.interrupt import Terminated, ctrl_c_requests_stop, restore_raising_handlers
 from gcs.live.replay import REPLAY_FILE, FrameSink, ReplayRecorder, write_replay
 from gcs.results import write_results
 from gcs.results.atomic import atomic_write_text

@@ -34,9 +34,9 @@ from fw_sim.autopilot.vehicle import SimVehicle, Target
 from fw_sim.geo import GeoFrame
 from fw_sim.model.fleet import Fleet
 from gcs.engine.channel import DataChannel
-from gcs.engine.interrupt import StopRequest, ctrl_c_requests_stop
 from gcs.engine.radio import RangeGate
 from gcs.engine.world import airframe_params, battery_params, draw_world
+from gcs.interrupt import StopRequest, ctrl_c_requests_stop
 from gcs.metrics import SeedMetrics, SwarmMetricsRecorder
 from gcs.metrics.routing import FlowRow, routing_metrics
 from gcs.results.snapshot import assemble_snapshot

@@ -22,7 +22,6 @@ import logging
 import os
 import shutil
 import signal
-import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +30,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from gcs.interrupt import signal_handler
 from gcs.results.atomic import atomic_write_bytes, atomic_write_text
 from gcs.results.document import to_json
 from gcs.results.status import Reason, RunStatus, reasons_to_json, run_status
@@ -106,19 +106,11 @@ def _line(err: BaseException) -> str:
     return " ".join(f"{type(err).__name__}: {err}".split())
 
 
-@contextlib.contextmanager
-def _sigint_ignored() -> Iterator[None]:
+def _sigint_ignored() -> contextlib.AbstractContextManager[None]:
     """SIGINT ignored while the local workers start: they inherit it, so a Ctrl-C (sent to
     the terminal's whole process group) reaches the driver only, which cancels and closes
     the cluster, instead of a traceback from every worker."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    return signal_handler(signal.SIGINT, signal.SIG_IGN)
 
 
 def connect(scheduler: str | None, workers: int | None = None) -> Cluster:

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from gcs.engine import SwarmEngine
-from gcs.engine.interrupt import ctrl_c_requests_stop
+from gcs.interrupt import ctrl_c_requests_stop
 from tests.gcs.smoke_flow import FLOW, SMOKE
 from uav_agent.config import load_scenario
 

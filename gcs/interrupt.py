@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import signal
 import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager
 from types import FrameType
 
 __all__ = [
@@ -26,6 +26,7 @@ __all__ = [
     "Terminated",
     "ctrl_c_requests_stop",
     "restore_raising_handlers",
+    "signal_handler",
     "sigterm_as_ctrl_c",
 ]
 
@@ -39,17 +40,23 @@ def _raise_terminated(_signum: int, _frame: FrameType | None) -> None:
 
 
 @contextmanager
-def sigterm_as_ctrl_c() -> Iterator[None]:
-    """Within the block, SIGTERM stops the command as Ctrl-C does: partial results written,
-    exit 130, instead of the default death that writes nothing. Main thread only."""
+def signal_handler(signum: int, handler: signal.Handlers | Callable[..., object]) -> Iterator[None]:
+    """``handler`` for ``signum`` within the block, the previous one after it. Only the main
+    thread may set a handler: elsewhere the block runs with whatever is in place."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    previous = signal.signal(signum, handler)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signum, previous)
+
+
+def sigterm_as_ctrl_c() -> AbstractContextManager[None]:
+    """Within the block, SIGTERM stops the command as Ctrl-C does: partial results written,
+    exit 130, instead of the default death that writes nothing. Main thread only."""
+    return signal_handler(signal.SIGTERM, _raise_terminated)
 
 
 class StopRequest:
