@@ -162,8 +162,7 @@ def run_command(args: argparse.Namespace, overrides: list[str]) -> int:
         except ValueError:
             key = b""
         if len(key) != 32:
-            print("gcs: error: --signing-key: expected 64 hex digits", file=sys.stderr)
-            return 2
+            return refuse("--signing-key: expected 64 hex digits")
     if args.speedup is not None and not 0 < args.speedup < float("inf"):
         return refuse(f"--speedup: expected a positive number, got {args.speedup}")
     n = scenario.swarm.uavs
