@@ -281,6 +281,8 @@ class AgentProcess:
             result.control_broadcast,
             self.agent.role,
             self.agent.waypoint if self._oracle else None,
+            result.due,
+            result.data_to,
         )
 
     def _take_oracle(self, phase: Phase, sync: SyncClient) -> None:

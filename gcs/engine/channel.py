@@ -18,7 +18,7 @@ nodes never see it, they only see acknowledgements and received bursts.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -36,6 +36,7 @@ def frame_shares(
     backlogged: npt.NDArray[np.float64],
     listeners: npt.NDArray[np.float64],
     backlog: Sequence[int],
+    due: Sequence[Sequence[tuple[int, int]]],
     radius_m: float,
     radio: RadioParams,
 ) -> npt.NDArray[np.float64]:
@@ -51,27 +52,47 @@ def frame_shares(
         slots_per_frame=radio.slots_per_frame,
         control_slots=radio.min_control_slots,
         hops=radio.interference_hops,
+        due=due,
     )
+
+
+def listeners(
+    backlogged: Sequence[int], next_hops: Sequence[Sequence[int]], alive: npt.ArrayLike
+) -> list[int]:
+    """The nodes a frame's data is for that send none themselves: the live BS (every flow's
+    destination) and the live next hops of the ``backlogged`` nodes (``next_hops[i]`` those
+    of ``backlogged[i]``), ascending. A relay whose queue ran dry this frame still receives:
+    a collision there loses data, so it relays conflicts like any transmitter."""
+    live = np.asarray(alive, dtype=bool)
+    sending = set(backlogged)
+    out = {BS_NODE} | {j for hops in next_hops for j in hops}
+    return sorted(j for j in out if 0 <= j < len(live) and live[j] and j not in sending)
 
 
 def shares_by_node(
     backlog: dict[int, int],
+    due: Mapping[int, Sequence[tuple[int, int]]],
+    next_hops: Mapping[int, Sequence[int]],
     positions: npt.NDArray[np.float64],
     alive: Sequence[int],
     radius_m: float,
     radio: RadioParams,
 ) -> dict[int, float]:
-    """:func:`frame_shares` keyed by node: ``backlog`` of the nodes with traffic, ``positions``
-    indexed by node id, ``alive`` the live node ids (the BS among them is a listener);
-    nodes with no slot are left out."""
+    """:func:`frame_shares` keyed by node: ``backlog`` of the nodes with traffic, its split by
+    deadline class ``due`` (:meth:`~uav_agent.radio.layer.RadioLayer.due_split`) and the
+    ``next_hops`` their data is for, ``positions`` indexed by node id, ``alive`` the live
+    node ids; nodes with no slot are left out."""
     if not backlog:
         return {}
     nodes = sorted(backlog)
-    sinks = [BS_NODE] if BS_NODE in alive and BS_NODE not in backlog else []
+    live = np.zeros(len(positions), dtype=bool)
+    live[[k for k in alive if 0 <= k < len(positions)]] = True
+    sinks = listeners(nodes, [next_hops.get(k, ()) for k in nodes], live)
     got = frame_shares(
         positions[np.asarray(nodes)],
         positions[np.asarray(sinks, dtype=np.int64)],
         [backlog[k] for k in nodes],
+        [due.get(k, ()) for k in nodes],
         radius_m,
         radio,
     )
@@ -109,11 +130,12 @@ class DataChannel:
         backlogged = [k for k in active if nodes[k].radio.backlog() > 0]
         touched = set(active)
         if backlogged:
-            sinks = [BS_NODE] if alive[BS_NODE] and BS_NODE not in backlogged else []
+            sinks = listeners(backlogged, [nodes[k].data_next_hops(t) for k in backlogged], alive)
             shares = frame_shares(
                 positions[np.asarray(backlogged)],
                 positions[np.asarray(sinks, dtype=np.int64)],
                 [nodes[k].radio.backlog() for k in backlogged],
+                [nodes[k].radio.due_split() for k in backlogged],
                 self.radius_m,
                 self.radio,
             )

@@ -597,6 +597,8 @@ class _Runner:
         backlog = {k: a.backlog for k, a in acks.items() if a.backlog > 0}
         shares = shares_by_node(
             backlog,
+            {k: a.due or ((0, a.backlog),) for k, a in acks.items() if a.backlog > 0},
+            {k: a.data_to for k, a in acks.items() if a.backlog > 0},
             self._positions() if backlog else np.zeros((0, 2)),
             self._live_nodes(),
             self.params.radio_range_m,
@@ -708,6 +710,8 @@ class _Runner:
             sent=self.bs_mesh.frames_sent,
             control_to=result.control_to,
             control_broadcast=result.control_broadcast,
+            due=result.due,
+            data_to=result.data_to,
         )
 
     def _account(self, acks: dict[int, Ack]) -> None:

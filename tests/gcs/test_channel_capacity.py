@@ -56,6 +56,9 @@ class ChainNode:
             return []
         return self.radio.serve(now, usable, lambda _flow: self.next_hop)
 
+    def data_next_hops(self, now: float) -> list[int]:
+        return [] if self.next_hop is None else [self.next_hop]
+
     def data_receive(self, now: float, sender: int, burst: DataBurst) -> None:
         self.received_from.append(sender)
         self.radio.receive(now, sender, burst, is_destination=self.next_hop is None)
@@ -141,9 +144,13 @@ def test_an_8_hop_chain_carries_most_of_3_5_mbps() -> None:
 
 def test_the_chain_capacity_is_about_a_colourings() -> None:
     # Offered far more than it can carry, the chain delivers about 88 / 3 slots a frame:
-    # 3.5 Mbit/s (and not the 88 / 5 = 2.1 Mbit/s of a clique rule).
-    got = chain_pdr(5.0).throughput_mbps()
-    assert 3.0 <= got <= 88 / 3 * 12000 / FRAME_S / 1e6 + 1e-9
+    # 3.5 Mbit/s (and not the 88 / 5 = 2.1 Mbit/s of a clique rule). The packets counted
+    # are those generated in the window; their deliveries can spread over the window plus
+    # the spread of their delays (at most the hold limit at the bottleneck), so the bound
+    # has that much slack.
+    out = chain_pdr(5.0)
+    spread = (out.seconds + RadioParams().max_hold_s) / out.seconds
+    assert 3.0 <= out.throughput_mbps() <= 88 / 3 * 12000 / FRAME_S / 1e6 * spread
 
 
 def test_silent_bystanders_do_not_change_the_capacity() -> None:
@@ -175,6 +182,34 @@ def test_pdr_falls_gradually_with_the_offered_rate() -> None:
     pdr = [chain_pdr(rate).pdr() for rate in (3.0, 4.0, 5.0, 7.0)]
     assert pdr == sorted(pdr, reverse=True)
     assert pdr[-1] >= 0.3  # 7 Mbit/s is twice the capacity: about half arrives
+
+
+# A Relay route of the engine (C1, 50 UAVs, seed 1, 2 Mbit/s: its relays' circle centres,
+# from the BS at the first point to the target UAV at the last). It folds: east along the
+# BS's row, then back west, so six of its nodes conflict pairwise and its capacity is
+# about 88 / 6 slots a frame, 1.8 Mbit/s, not a straight chain's 3.5.
+FOLDED_ROUTE = [
+    (3000, 200), (3129, 1050), (3557, 1153), (4293, 1244), (4245, 1550),
+    (3685, 1974), (3161, 2056), (2809, 2136), (2494, 2759), (1960, 2901),
+    (1560, 3086), (1299, 3452), (1421, 3891), (1499, 4445), (1550, 5050),
+]  # fmt: skip
+
+
+def folded_route(rate_mbps: float) -> Outcome:
+    points = [(float(x), float(y)) for x, y in FOLDED_ROUTE]
+    hops = len(points) - 1
+    return run_channel(points, [None, *range(hops)], {hops: rate_mbps}, duration_s=60.0)
+
+
+def test_an_overloaded_folded_route_degrades_gracefully() -> None:
+    # Shares by demand alone queued at every node of the six-node bottleneck, each up to
+    # the hold limit: 3 s in all, so every packet expired before the BS (PDR 0 at 2 Mbit/s).
+    # Earliest deadline first across nodes lets the packets on their way pass.
+    capacity = folded_route(5.0).throughput_mbps()
+    assert 1.5 <= capacity <= 88 / 5 * 12000 / FRAME_S / 1e6
+    assert folded_route(1.2).pdr() >= 0.99
+    assert folded_route(2.0).pdr() >= 0.75
+    assert folded_route(2.0 * capacity).throughput_mbps() >= 0.8 * capacity
 
 
 # --- sharing --------------------------------------------------------------------------------
@@ -213,9 +248,13 @@ def test_shares_by_node_follows_interference_hops() -> None:
     points, _ = chain(6)
     pos = np.asarray(points)
     backlog = {k: 500 for k in range(1, 7)}
+    due = {k: [(0, 500)] for k in backlog}
+    next_hops = {k: [k - 1] for k in backlog}
     alive = list(range(7))
     got = {
-        h: shares_by_node(backlog, pos, alive, R_M, RadioParams(interference_hops=h))
+        h: shares_by_node(
+            backlog, due, next_hops, pos, alive, R_M, RadioParams(interference_hops=h)
+        )
         for h in (1, 2, 3)
     }
     # Every node saturated: a colouring with h + 1 colours leaves each about 1 / (h + 1).

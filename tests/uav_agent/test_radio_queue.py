@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -222,3 +225,43 @@ def test_drop_held_takes_heads_queued_too_long() -> None:
     assert q.drop_held(2.2, 0.5) == [DataBurst(2, 1, 2, 1.0, 1.0, 30.0)]
     assert q.drop_held(10.0, 0.5) == [DataBurst(1, 4, 2, 4.0, 1.0, 30.0)]
     assert len(q) == 0
+
+
+# --- the demand split by deadline class -----------------------------------------------------
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    bursts=st.lists(
+        st.tuples(
+            st.integers(1, 4),  # flow
+            st.integers(1, 40),  # count
+            st.floats(0.0, 50.0),  # generation time
+            st.sampled_from([0.0, 0.006, 0.01, 0.0437, 0.1, 0.35]),  # interval
+        ),
+        max_size=6,
+    ),
+    class_s=st.sampled_from([0.05, 0.1, 0.3]),
+)
+def test_due_split_counts_each_packet_in_its_deadline_class(
+    bursts: list[tuple[int, int, float, float]], class_s: float
+) -> None:
+    q = TxQueue(10_000)
+    expected: dict[int, int] = {}
+    seqs: dict[int, int] = {}
+    for flow, count, gen, interval in bursts:
+        first = seqs.get(flow, 0)
+        seqs[flow] = first + count
+        burst = DataBurst(flow, first, count, gen, interval, 3.0)
+        assert q.push(burst) is None
+        for k in range(count):
+            c = math.floor(burst.deadline_s(k) / class_s)
+            expected[c] = expected.get(c, 0) + 1
+    split = q.due_split(class_s)
+    assert split == sorted(expected.items())
+    assert sum(n for _, n in split) == len(q)
+
+
+def test_due_split_refuses_a_class_width_of_zero() -> None:
+    with pytest.raises(ValueError, match="class_s"):
+        TxQueue(10).due_split(0.0)

@@ -124,3 +124,78 @@ def test_no_two_conflicting_nodes_share_a_slot_on_arbitrary_conflict_graphs(
     np.fill_diagonal(c, True)
     d = np.array(data.draw(st.lists(st.floats(0, 150), min_size=n, max_size=n)))
     check(frame_schedule(d, c, 91, 1), c, d, 1)
+
+
+# --- earliest deadline first across nodes ---------------------------------------------------
+
+
+def test_with_a_deadline_split_the_packets_due_first_take_their_slots() -> None:
+    c = chain_conflicts(3)  # one clique of 3: 88 data slots
+    demand = [60, 60, 60]
+    # Node 2's packets are all due first, node 0's next, node 1's last.
+    due = [[(5, 60)], [(7, 60)], [(4, 60)]]
+    s = frame_schedule(demand, c, 91, 1, due=due)
+    assert s.conflicts(c) == []
+    assert s.data_slots.tolist() == [28.0, 0.0, 60.0]
+    # Without the split the same demand shares in proportion: a third each.
+    assert frame_schedule(demand, c, 91, 1).data_slots.tolist() == pytest.approx(
+        [29.3, 29.3, 29.3], abs=1.0
+    )
+
+
+def test_packets_of_one_deadline_class_share_in_proportion() -> None:
+    c = chain_conflicts(3)
+    # 20 of node 0's packets are due before anything else; then 40 of node 0's and all of
+    # node 1's share class 6 (120 packets for the 68 slots left: 40 : 80).
+    s = frame_schedule([60, 80, 30], c, 91, 1, due=[[(5, 20), (6, 40)], [(6, 80)], [(9, 30)]])
+    data = s.data_slots.tolist()
+    assert data[0] == pytest.approx(20 + 68 * 40 / 120, abs=1.0)
+    assert data[1] == pytest.approx(68 * 80 / 120, abs=1.0)
+    assert data[2] == 0.0
+    assert sum(data) == 88
+
+
+def test_a_split_that_misses_the_demand_is_refused() -> None:
+    c = chain_conflicts(2)
+    with pytest.raises(ValueError, match="deadline split"):
+        frame_schedule([10, 10], c, 91, 1, due=[[(1, 10)], [(1, 4)]])
+    with pytest.raises(ValueError, match="deadline splits"):
+        frame_schedule([10, 10], c, 91, 1, due=[[(1, 10)]])
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    pts=st.lists(st.tuples(st.floats(0, 4000), st.floats(0, 4000)), min_size=1, max_size=16),
+    splits=st.lists(
+        st.lists(st.tuples(st.integers(0, 6), st.integers(1, 60)), max_size=3),
+        min_size=16,
+        max_size=16,
+    ),
+    hops=st.integers(1, 3),
+    control=st.integers(0, 2),
+)
+def test_earliest_deadline_shares_stay_conflict_free_and_edf(
+    pts: list[tuple[float, float]],
+    splits: list[list[tuple[int, int]]],
+    hops: int,
+    control: int,
+) -> None:
+    p = np.array(pts)
+    c = conflict_matrix(p, p, R_M, hops=hops)
+    due = []
+    for pairs in splits[: len(pts)]:
+        merged: dict[int, int] = {}
+        for cls, n in pairs:
+            merged[cls] = merged.get(cls, 0) + n
+        due.append(sorted(merged.items()))
+    d = np.array([sum(n for _, n in pairs) for pairs in due], dtype=np.float64)
+    s = frame_schedule(d, c, 91, control, due=due)
+    check(s, c, d, control)
+    # EDF across nodes: a node whose every packet is due before any other node's takes its
+    # whole demand, or as much as its sets hold (each at most ``control`` a node short).
+    data = s.data_slots
+    active = [i for i, pairs in enumerate(due) if pairs]
+    for i in active:
+        others = [due[j][0][0] for j in active if j != i]
+        if others and due[i][-1][0] < min(others):
+            assert data[i] >= min(d[i], 91 - control * len(active))

@@ -166,7 +166,46 @@ def test_ack_carries_the_waypoint_only_when_asked() -> None:
     with pytest.raises(SyncError, match=r"^Ack\.waypoint"):
         Ack.decode(nan)
     with pytest.raises(SyncError, match=r"^Ack\.flags: reserved"):
-        Ack.decode(plain.encode()[:3] + bytes([plain.encode()[3] | 64]) + plain.encode()[4:])
+        Ack.decode(plain.encode()[:3] + bytes([plain.encode()[3] | 128]) + plain.encode()[4:])
+
+
+# Node 4's answer to DATA phase 11: busy, backlog 30, of which 5 packets are due in deadline
+# class 12 and 25 in class 13; its queued data goes to node 2.
+PINNED_DEMAND_ACK = bytes.fromhex(
+    "5341 02 41 0004 0000000b 0000 0000001e 00000000 00000000 0000 0000"
+    "0002 0000000c 00000005 0000000d 00000019 0001 0002"
+)
+
+
+def test_ack_carries_the_demand_split_with_flags_bit_6() -> None:
+    a = Ack(4, 11, backlog=30, busy=True, due=((12, 5), (13, 25)), data_to=(2,))
+    assert a.encode() == PINNED_DEMAND_ACK
+    assert Ack.decode(PINNED_DEMAND_ACK) == a
+    assert PINNED_DEMAND_ACK.hex() in "".join(Path("docs/sitl.md").read_text().split())
+    assert Ack.decode(Ack(4, 11, backlog=30).encode()).due is None
+    both = Ack(4, 11, backlog=3, due=((7, 3),), data_to=(0, 9), waypoint=(1.0, 2.0))
+    assert Ack.decode(both.encode()) == both
+
+
+@pytest.mark.parametrize(
+    ("due", "field"),
+    [
+        (((13, 25), (12, 5)), "classes must ascend"),
+        (((12, 5), (12, 25)), "classes must ascend"),
+        (((12, 0), (13, 30)), "classes must ascend"),
+        (((12, 5), (13, 24)), "29 packets, the backlog says 30"),
+    ],
+)
+def test_a_bad_demand_split_is_refused_in_one_line(
+    due: tuple[tuple[int, int], ...], field: str
+) -> None:
+    data = Ack(4, 11, backlog=30, due=due, data_to=(2,)).encode()
+    with pytest.raises(SyncError, match=rf"^Ack\.due: .*{field}") as info:
+        Ack.decode(data)
+    assert "\n" not in str(info.value)
+    for cut in (29, 31, len(data) - 1):
+        with pytest.raises(SyncError, match=r"^Ack"):
+            Ack.decode(PINNED_DEMAND_ACK[:cut])
 
 
 @given(st.binary(max_size=200))

@@ -133,6 +133,13 @@ class MeshNode:
         routing = self.routing
         return self.radio.serve(now, usable, lambda flow: routing.next_hop(now, flow))
 
+    def data_next_hops(self, now: float) -> list[int]:
+        """The next hops of the flows queued here, ascending: the nodes this frame's data
+        is meant for, which the schedule must keep free of collisions."""
+        routing = self.routing
+        hops = {routing.next_hop(now, flow) for flow in self.radio.queue.flows()}
+        return sorted(h for h in hops if h is not None)
+
     def data_receive(self, now: float, sender: int, burst: DataBurst) -> None:
         self.routing.on_data(now, burst.flow_id, sender)
         self.radio.receive(now, sender, burst, is_destination=self._is_bs)

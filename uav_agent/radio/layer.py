@@ -148,6 +148,12 @@ class RadioLayer:
         """Packets queued."""
         return len(self.queue)
 
+    def due_split(self) -> list[tuple[int, int]]:
+        """The backlog by deadline class (one MAC frame each): ``(class, packets)`` pairs,
+        ascending. A node announces it with its demand, and the frame's shares go earliest
+        deadline first across nodes too (:func:`uav_agent.radio.schedule.frame_schedule`)."""
+        return self.queue.due_split(self.params.mac_frame_s)
+
     # --- MAC --------------------------------------------------------------------------
 
     def grant(self, slots: float) -> int:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 from collections.abc import Callable
 
 from uav_agent.radio.burst import DataBurst
@@ -72,6 +73,18 @@ class TxQueue:
         """Deadline of the most urgent queued packet (None when empty): the time after
         which :meth:`expire` has work to do."""
         return min((h[0][0] for h in self._heaps.values()), default=None)
+
+    def due_split(self, class_s: float) -> list[tuple[int, int]]:
+        """The queued packets by deadline class: ``(c, n)`` pairs, ``c`` ascending, ``n``
+        packets with ``floor(deadline / class_s) == c``. What a node announces with its
+        demand, so that a frame's shares can go earliest deadline first across nodes."""
+        if not class_s > 0:
+            raise ValueError(f"TxQueue.due_split: class_s must be > 0, got {class_s}")
+        counts: dict[int, int] = {}
+        for heap in self._heaps.values():
+            for entry in heap:
+                _count_classes(entry[5], class_s, counts)
+        return sorted(counts.items())
 
     # --- updates ----------------------------------------------------------------------
 
@@ -207,3 +220,26 @@ class TxQueue:
             elif burst.flow_id == flow_id:
                 below = min(max(seq - burst.first_seq, below), at_most)
         return max(below, 1)
+
+
+def _count_classes(burst: DataBurst, class_s: float, counts: dict[int, int]) -> None:
+    """Add ``burst``'s packets to ``counts`` by ``floor(deadline / class_s)``; a burst's
+    deadlines rise by ``interval_s`` a packet, so each class is one run of ``k``."""
+    d0 = burst.first_deadline_s
+    c = math.floor(d0 / class_s)
+    if burst.interval_s == 0 or burst.count == 1:
+        counts[c] = counts.get(c, 0) + burst.count
+        return
+    k = 0
+    while k < burst.count:
+        # Packets k.. with deadline below the next class's start; at least one (k's own).
+        end = math.ceil(((c + 1) * class_s - d0) / burst.interval_s)
+        end = min(burst.count, max(k + 1, end))
+        while end > k + 1 and math.floor(burst.deadline_s(end - 1) / class_s) > c:
+            end -= 1
+        while end < burst.count and math.floor(burst.deadline_s(end) / class_s) <= c:
+            end += 1
+        counts[c] = counts.get(c, 0) + (end - k)
+        k = end
+        if k < burst.count:
+            c = math.floor(burst.deadline_s(k) / class_s)

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,6 +95,7 @@ def frame_schedule(
     slots: int,
     control_slots: int,
     *,
+    due: Sequence[Sequence[tuple[int, int]]] | None = None,
     passes: int = 1,
 ) -> FrameSchedule:
     """One frame's conflict-free schedule of ``slots`` whole slots (module docstring).
@@ -104,6 +106,16 @@ def frame_schedule(
     conflicting nodes share one, and every node with demand gets its ``control_slots``
     whenever the nodes it conflicts with leave room (always, unless more than
     ``slots / control_slots`` of them conflict pairwise).
+
+    ``due`` (one per node: its demand split by deadline class, ``(class, packets)`` pairs,
+    e.g. :meth:`~uav_agent.radio.layer.RadioLayer.due_split`) makes the shares earliest
+    deadline first across nodes, as the queue is within one: where a set cannot hold every
+    demand, the packets due first take their slots, and only packets of the same class share
+    in proportion. None: every packet equally urgent (demand-weighted shares throughout).
+    Why (``docs/radio.md``, "Overload"): with shares by demand alone an overloaded chain
+    queues at every node of its bottleneck, each up to the hold limit, and a packet that
+    crosses six such queues arrives past its TTL; served oldest first, the packets already
+    on their way pass, and the queue forms at the bottleneck's entry only.
     """
     d = np.asarray(demand, dtype=np.float64).reshape(-1)
     c = np.asarray(conflict, dtype=bool)
@@ -127,7 +139,22 @@ def frame_schedule(
         return FrameSchedule(slots, control_slots, tuple(masks))
     sub = c if len(active) == k else c[np.ix_(active, active)]
     g = _graph(np.packbits(sub).tobytes(), len(active))
-    target = _targets(want, g, float(slots), control_slots, passes)
+    capacity = [max(0.0, slots - control_slots * len(members)) for members in g.sets]
+    first: list[int] | None = None
+    if due is None:
+        target = _targets(want, g, capacity, float(slots), passes)
+    else:
+        if len(due) != k:
+            raise ValueError(f"frame_schedule: need {k} deadline splits, got {len(due)}")
+        split = [sorted((int(c), int(n)) for c, n in due[i]) for i in active]
+        for i, pairs in zip(active, split, strict=True):
+            total = sum(n for _, n in pairs)
+            if total < want_all[i] - TARGET_EPS or any(n < 0 for _, n in pairs):
+                raise ValueError(
+                    f"frame_schedule: node {i}'s deadline split {pairs} misses its demand"
+                )
+        first = [pairs[0][0] for pairs in split]
+        target = _targets_by_deadline(want, split, g, capacity, float(slots), passes)
     full = (1 << slots) - 1
     nbrs = g.nbrs
     local = [0] * len(active)
@@ -137,7 +164,12 @@ def frame_schedule(
             blocked |= local[u]
         local[v] = _lowest(full & ~blocked, math.floor(target[v] + TARGET_EPS) + control_slots)
     unmet = [int(w) + control_slots - m.bit_count() for w, m in zip(want, local, strict=True)]
-    for v in sorted((i for i, u in enumerate(unmet) if u > 0), key=lambda i: (-unmet[i], i)):
+    short = [i for i, u in enumerate(unmet) if u > 0]
+    if first is None:
+        short.sort(key=lambda i: (-unmet[i], i))
+    else:
+        short.sort(key=lambda i: (first[i], -unmet[i], i))
+    for v in short:
         blocked = local[v]
         for u in nbrs[v]:
             blocked |= local[u]
@@ -198,18 +230,104 @@ def _mcs_order(nbrs: tuple[tuple[int, ...], ...]) -> list[int]:
     return order
 
 
-def _targets(want: list[float], g: _Graph, slots: float, control: int, passes: int) -> list[float]:
+def _targets_by_deadline(
+    want: list[float],
+    due: list[list[tuple[int, int]]],
+    g: _Graph,
+    capacity: list[float],
+    slots: float,
+    passes: int,
+) -> list[float]:
+    """Data slots per node, earliest deadline first across nodes: ``due[i]`` splits node
+    ``i``'s demand by deadline class (``(class, packets)``, ascending); class by class, the
+    nodes with packets in it take them whole where their sets have room, and share it in
+    proportion to those packets where not (:func:`_group_targets`). ``capacity`` (each
+    set's data slots) is used up in place. A node whose set is full gets nothing in later
+    classes, as EDF within its queue would serve its older packets first anyway."""
+    classes: dict[int, list[tuple[int, int]]] = {}
+    for i, pairs in enumerate(due):
+        for c, n in pairs:
+            if n > 0:
+                classes.setdefault(c, []).append((i, n))
+    shares = [0.0] * len(want)
+    left = list(want)
+    sets_of = g.sets_of
+    for c in sorted(classes):
+        group = [(i, min(float(n), left[i])) for i, n in classes[c] if left[i] > 0]
+        if len(group) == 1:
+            i, w = group[0]
+            x = min(w, min([capacity[v] for v in sets_of[i]]))
+            if x > 0:
+                shares[i] += x
+                left[i] -= x
+                for v in sets_of[i]:
+                    capacity[v] = max(0.0, capacity[v] - x)
+        elif group:
+            for i, x in _group_targets(group, g, capacity, slots, passes):
+                shares[i] += x
+                left[i] = max(0.0, left[i] - x)
+    return shares
+
+
+def _group_targets(
+    group: list[tuple[int, float]], g: _Graph, capacity: list[float], slots: float, passes: int
+) -> list[tuple[int, float]]:
+    """:func:`_targets` for the nodes of ``group`` only (``(node, demand)``): the same
+    proportional shares over the sets they are in, ``capacity`` used up in place; the loops
+    run over those sets alone (a class holds a handful of nodes)."""
+    sets_of = g.sets_of
+    members = [i for i, _ in group]
+    want = dict(group)
+    touched = sorted({v for i in members for v in sets_of[i]})
+    shares = dict.fromkeys(members, 0.0)
+    demand = dict(want)
+    full_at = FULL_EPS * max(1.0, slots)
+    for _ in range(1 + max(0, passes)):
+        total = dict.fromkeys(touched, 0.0)
+        for i in members:
+            for v in sets_of[i]:
+                total[v] += demand[i]
+        extra = dict.fromkeys(members, 0.0)
+        for i in members:
+            di = demand[i]
+            if di > 0:
+                worst = min([capacity[v] / total[v] for v in sets_of[i]])
+                extra[i] = di if worst >= 1.0 else di * worst
+        if not any(extra.values()):
+            break
+        used = dict.fromkeys(touched, 0.0)
+        for i in members:
+            for v in sets_of[i]:
+                used[v] += extra[i]
+        for v in touched:
+            capacity[v] = max(0.0, capacity[v] - used[v])
+        done = True
+        for i in members:
+            shares[i] += extra[i]
+            if any([capacity[v] <= full_at for v in sets_of[i]]):
+                demand[i] = 0.0
+            else:
+                demand[i] = max(0.0, want[i] - shares[i])
+                done = done and demand[i] == 0.0
+        if done:
+            break
+    return [(i, shares[i]) for i in members]
+
+
+def _targets(
+    want: list[float], g: _Graph, capacity: list[float], slots: float, passes: int
+) -> list[float]:
     """Data slots per node in proportion to demand within every set ``K_v``:
-    ``x_i = min(d_i, d_i min_{v: i in K_v} S_v / D_v)`` with ``S_v = slots - control |K_v|``
-    and ``D_v`` the demand of ``K_v``; then up to ``passes`` rounds on the residual
-    capacities and the residual demand of the nodes in no full set. Every ``K_v`` sums to
-    at most ``S_v``.
+    ``x_i = min(d_i, d_i min_{v: i in K_v} S_v / D_v)`` with ``S_v`` the set's data
+    capacity (``capacity[v]``, at most ``slots - control |K_v|``, used up in place) and
+    ``D_v`` the demand of ``K_v``; then up to ``passes`` rounds on the residual capacities
+    and the residual demand of the nodes in no full set. Every ``K_v`` sums to at most
+    ``S_v``.
 
     Plain Python over the sets (``sum |K_v|`` terms a round): the sets are a handful of
     small tuples, where a numpy call costs more than the arithmetic it would vectorise.
     """
     sets, sets_of = g.sets, g.sets_of
-    capacity = [max(0.0, slots - control * len(members)) for members in sets]
     shares = [0.0] * len(want)
     demand = list(want)
     full_at = FULL_EPS * max(1.0, slots)
@@ -277,6 +395,7 @@ def frame_shares(
     slots_per_frame: float,
     control_slots: int,
     hops: int,
+    due: Sequence[Sequence[tuple[int, int]]] | None = None,
 ) -> NDArray[np.float64]:
     """The data slots of each transmitter this frame: the radio model's TDMA, one code for
     the in-process engine and the SITL channel emulator.
@@ -287,9 +406,13 @@ def frame_shares(
     transmitters and listeners (:func:`~uav_agent.radio.tdma.conflict_matrix`). A node
     that neither sends nor receives data relays no conflict: a collision at a node that
     is receiving nothing harms no data (``docs/radio.md``, "Slots and contention").
+    ``due``: each transmitter's demand split by deadline class, for shares earliest
+    deadline first (:func:`frame_schedule`).
     """
     tx = np.asarray(transmitters, dtype=np.float64).reshape(-1, 2)
     rx = np.asarray(listeners, dtype=np.float64).reshape(-1, 2)
     conflict = conflict_matrix(tx, np.concatenate([tx, rx]), radius_m, hops=hops)
-    schedule = frame_schedule(demand, conflict, whole_slots(slots_per_frame), control_slots)
+    schedule = frame_schedule(
+        demand, conflict, whole_slots(slots_per_frame), control_slots, due=due
+    )
     return schedule.data_slots

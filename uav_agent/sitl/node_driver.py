@@ -56,6 +56,10 @@ class PhaseResult:
     bursts_to: tuple[int, ...] = ()
     control_to: tuple[int, ...] = ()
     control_broadcast: bool = False
+    due: tuple[tuple[int, int], ...] | None = None
+    """A DATA phase with a backlog: the backlog by deadline class (``RadioLayer.due_split``)."""
+    data_to: tuple[int, ...] = ()
+    """With ``due``: the next hops of the queued data."""
 
 
 class NodeDriver:
@@ -165,6 +169,9 @@ class NodeDriver:
             out.frames.append(frame)
         out.backlog = node.radio.backlog()
         out.busy = node.has_data_work()
+        if kind is PhaseKind.DATA and out.backlog > 0:
+            out.due = tuple(node.radio.due_split())
+            out.data_to = tuple(node.data_next_hops(now))
         return out
 
     def _serve(self, now: float, share: float, frames: list[Frame]) -> tuple[int, ...]:

@@ -260,6 +260,10 @@ class Ack:
          26    2 n_cto      u16, then n_cto x u16: destinations of its control unicasts
          ..   16 waypoint   only with flags bit 5: f64 east, f64 north, metres (its next
                             waypoint, for the oracle's global view)
+         ..    . demand     only with flags bit 6 (a DATA phase's answer with a backlog):
+                            u16 n_due, then n_due x (u32 class, u32 packets), its backlog
+                            by deadline class (ascending, summing to backlog); u16 n_data,
+                            then n_data x u16, the next hops of its queued data
     """
 
     node_id: int
@@ -288,6 +292,12 @@ class Ack:
     waypoint: tuple[float, float] | None = None
     """Its next waypoint after the phase, sent only when the run uses the oracle
     connectivity rule (the ground station builds the global view from them)."""
+    due: tuple[tuple[int, int], ...] | None = None
+    """Its backlog by deadline class (``RadioLayer.due_split``), with ``data_to``: sent in a
+    DATA phase's answer when it has a backlog (the frame's shares go earliest deadline
+    first, and its next hops are listeners the schedule keeps free of collisions)."""
+    data_to: tuple[int, ...] = ()
+    """The next hops of its queued data (with ``due``)."""
 
     def encode(self) -> bytes:
         flags = (
@@ -296,6 +306,7 @@ class Ack:
             | (self.control_broadcast and _CBCAST)
             | _ROLES.index(self.role) << _ROLE_SHIFT
             | (self.waypoint is not None and _WAYPOINT)
+            | (self.due is not None and _DEMAND)
         )
         head = _ACK_HEAD.pack(
             ACK_MAGIC,
@@ -312,6 +323,10 @@ class Ack:
         )
         ids = self.bursts_to + self.control_to
         tail = b"" if self.waypoint is None else _POINT.pack(*self.waypoint)
+        if self.due is not None:
+            tail += _COUNT.pack(len(self.due)) + b"".join(_DUE.pack(c, n) for c, n in self.due)
+            tail += _COUNT.pack(len(self.data_to))
+            tail += struct.pack(f">{len(self.data_to)}H", *self.data_to)
         return head + struct.pack(f">{len(ids)}H", *ids) + tail
 
     @classmethod
@@ -330,6 +345,10 @@ class Ack:
             raise SyncError(f"{what}.flags: reserved bits set (0x{flags:02x})")
         ids_end = _ACK_HEAD.size + 2 * (n_to + n_cto)
         size = ids_end + (_POINT.size if flags & _WAYPOINT else 0)
+        due: tuple[tuple[int, int], ...] | None = None
+        data_to: tuple[int, ...] = ()
+        if flags & _DEMAND:
+            due, data_to, size = _decode_demand(data, size, backlog)
         if len(data) != size:
             raise SyncError(f"{what}: {len(data)} bytes, the counts say {size}")
         ids = struct.unpack_from(f">{n_to + n_cto}H", data, _ACK_HEAD.size)
@@ -352,7 +371,35 @@ class Ack:
             bool(flags & _CBCAST),
             _ROLES[(flags >> _ROLE_SHIFT) & 3],
             waypoint,
+            due,
+            data_to,
         )
+
+
+def _decode_demand(
+    data: bytes, off: int, backlog: int
+) -> tuple[tuple[tuple[int, int], ...], tuple[int, ...], int]:
+    """An Ack's demand fields from ``off``: the classes, the next hops and the end offset."""
+    what = "Ack.due"
+    if len(data) < off + _COUNT.size:
+        raise SyncError(f"{what}: {len(data)} bytes, ends before its count at {off}")
+    (n_due,) = _COUNT.unpack_from(data, off)
+    off += _COUNT.size
+    if len(data) < off + n_due * _DUE.size + _COUNT.size:
+        raise SyncError(f"{what}: {len(data)} bytes, too short for {n_due} classes")
+    due = tuple(_DUE.unpack_from(data, off + i * _DUE.size) for i in range(n_due))
+    off += n_due * _DUE.size
+    classes = [c for c, _ in due]
+    if any(n < 1 for _, n in due) or classes != sorted(set(classes)):
+        raise SyncError(f"{what}: classes must ascend with >= 1 packet each, got {due}")
+    if sum(n for _, n in due) != backlog:
+        raise SyncError(f"{what}: {sum(n for _, n in due)} packets, the backlog says {backlog}")
+    (n_data,) = _COUNT.unpack_from(data, off)
+    off += _COUNT.size
+    if len(data) < off + 2 * n_data:
+        raise SyncError(f"Ack.data_to: {len(data)} bytes, too short for {n_data} next hops")
+    data_to = struct.unpack_from(f">{n_data}H", data, off)
+    return due, tuple(data_to), off + 2 * n_data
 
 
 _ACK_HEAD = struct.Struct(">2sBBHIHIIIHH")
@@ -360,8 +407,11 @@ ACK_MAGIC = b"SA"
 _BUSY, _ROUTE, _CBCAST = 1, 2, 4
 _ROLE_SHIFT = 3
 _WAYPOINT = 32
-_ACK_FLAGS = _BUSY | _ROUTE | _CBCAST | 3 << _ROLE_SHIFT | _WAYPOINT
+_DEMAND = 64
+_ACK_FLAGS = _BUSY | _ROUTE | _CBCAST | 3 << _ROLE_SHIFT | _WAYPOINT | _DEMAND
 _POINT = struct.Struct(">dd")
+_COUNT = struct.Struct(">H")
+_DUE = struct.Struct(">II")
 _ROLES: tuple[Role, ...] = (Role.SEARCH, Role.TARGET, Role.RELAY, Role.HOME)
 """Role codes of the Ack's flags bits 3-4 (a sender from before the role field sends 0)."""
 
