@@ -272,9 +272,12 @@ def _targets_by_deadline(
 def _group_targets(
     group: list[tuple[int, float]], g: _Graph, capacity: list[float], slots: float, passes: int
 ) -> list[tuple[int, float]]:
-    """:func:`_targets` for the nodes of ``group`` only (``(node, demand)``): the same
-    proportional shares over the sets they are in, ``capacity`` used up in place; the loops
-    run over those sets alone (a class holds a handful of nodes)."""
+    """Proportional shares (:func:`_targets`) for the nodes of ``group`` only (``(node,
+    demand)``), over the sets they are in, ``capacity`` used up in place.
+
+    Plain Python over those sets (``sum |K_v|`` terms a round): they are a handful of small
+    tuples, where a numpy call costs more than the arithmetic it would vectorise.
+    """
     sets_of = g.sets_of
     members = [i for i, _ in group]
     want = dict(group)
@@ -304,6 +307,8 @@ def _group_targets(
         done = True
         for i in members:
             shares[i] += extra[i]
+            # A node in a full set can get nothing more: its unmet demand leaves the
+            # residual, else it would dilute the leftovers of its other sets.
             if any([capacity[v] <= full_at for v in sets_of[i]]):
                 demand[i] = 0.0
             else:
@@ -322,47 +327,12 @@ def _targets(
     capacity (``capacity[v]``, at most ``slots - control |K_v|``, used up in place) and
     ``D_v`` the demand of ``K_v``; then up to ``passes`` rounds on the residual capacities
     and the residual demand of the nodes in no full set. Every ``K_v`` sums to at most
-    ``S_v``.
-
-    Plain Python over the sets (``sum |K_v|`` terms a round): the sets are a handful of
-    small tuples, where a numpy call costs more than the arithmetic it would vectorise.
+    ``S_v``. (:func:`_group_targets` over every node with demand.)
     """
-    sets, sets_of = g.sets, g.sets_of
     shares = [0.0] * len(want)
-    demand = list(want)
-    full_at = FULL_EPS * max(1.0, slots)
-    for _ in range(1 + max(0, passes)):
-        ratio = []
-        for v, members in enumerate(sets):
-            total = 0.0
-            for u in members:
-                total += demand[u]
-            ratio.append(capacity[v] / total if total > 0 else math.inf)
-        extra = [0.0] * len(want)
-        for i, di in enumerate(demand):
-            if di > 0:  # i is in K_i, whose demand is then > 0: the ratio is finite
-                worst = min([ratio[v] for v in sets_of[i]])
-                extra[i] = di if worst >= 1.0 else di * worst
-        if not any(extra):
-            break
-        for v, members in enumerate(sets):
-            used = 0.0
-            for u in members:
-                used += extra[u]
-            capacity[v] = max(0.0, capacity[v] - used)
-        done = True
-        full = [x <= full_at for x in capacity]
-        for i, x in enumerate(extra):
-            shares[i] += x
-            # A node in a full set can get nothing more: its unmet demand leaves the
-            # residual, else it would dilute the leftovers of its other sets.
-            if any([full[v] for v in sets_of[i]]):
-                demand[i] = 0.0
-            else:
-                demand[i] = max(0.0, want[i] - shares[i])
-                done = done and demand[i] == 0.0
-        if done:
-            break
+    group = [(i, w) for i, w in enumerate(want) if w > 0]
+    for i, x in _group_targets(group, g, capacity, slots, passes):
+        shares[i] = x
     return shares
 
 
