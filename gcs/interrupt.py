@@ -15,6 +15,7 @@ asked for it with :func:`sigterm_as_ctrl_c`: it raises :class:`Terminated` (a
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
 from collections.abc import Callable, Iterator
@@ -25,7 +26,7 @@ __all__ = [
     "StopRequest",
     "Terminated",
     "ctrl_c_requests_stop",
-    "restore_raising_handlers",
+    "defer_stop_signals",
     "signal_handler",
     "sigterm_as_ctrl_c",
 ]
@@ -59,6 +60,11 @@ def sigterm_as_ctrl_c() -> AbstractContextManager[None]:
     return signal_handler(signal.SIGTERM, _raise_terminated)
 
 
+_inherited_stop: int | None = None
+"""A signal a forked child took with its parent's handler, before it set its own (see
+:meth:`StopRequest.handle`); the child's next :func:`ctrl_c_requests_stop` starts with it."""
+
+
 class StopRequest:
     """Set by the first Ctrl-C (or SIGTERM) while :func:`ctrl_c_requests_stop` is active."""
 
@@ -66,20 +72,37 @@ class StopRequest:
         self.requested = False
         self.signum: int | None = None
         """The signal that asked first."""
+        self._pid = os.getpid()
 
     def handle(self, signum: int, _frame: FrameType | None) -> None:
+        if os.getpid() != self._pid:
+            # A process forked from the one that set this handler (a pool's worker, before
+            # its initializer put its own in place): raising here would land in the fork's
+            # own handlers ("Exception ignored", a worker dead with a traceback). Keep the
+            # request for the engine the worker is about to run.
+            global _inherited_stop
+            _inherited_stop = signum
+            return
         if self.requested:
             raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
         self.requested = True
         self.signum = signum
 
 
-def restore_raising_handlers() -> None:
-    """Python's own SIGINT handler and SIGTERM as Ctrl-C, for a process forked while a
-    :func:`ctrl_c_requests_stop` block was active (it inherited a copy of the flag's
-    handler, whose flag nobody reads). Main thread only."""
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, _raise_terminated)
+def _remember_stop(signum: int, _frame: FrameType | None) -> None:
+    global _inherited_stop
+    _inherited_stop = signum
+
+
+def defer_stop_signals() -> None:
+    """For a pool worker: SIGINT and SIGTERM outside an engine run are kept for the next
+    :func:`ctrl_c_requests_stop` (the worker's engine then starts stopped), never raised.
+    A worker waits for its next seed inside the pool's own code, where a raised interrupt
+    killed it with a traceback and broke the pool; its parent decides what a stop means.
+    Also replaces the copy of the parent's flag handler a forked worker inherits. Main
+    thread only."""
+    signal.signal(signal.SIGINT, _remember_stop)
+    signal.signal(signal.SIGTERM, _remember_stop)
 
 
 @contextmanager
@@ -88,10 +111,15 @@ def ctrl_c_requests_stop() -> Iterator[StopRequest]:
     ``requested`` instead of raising.
 
     Only where the handler is one that raises ``KeyboardInterrupt`` (Python's own for SIGINT)
+    or a pool worker's (:func:`defer_stop_signals`)
     and only in the main thread (the only one that may set a handler): elsewhere the request
     is never set and whoever installed the other handler (or, off the main thread, nobody)
     decides what the signal does."""
+    global _inherited_stop
     request = StopRequest()
+    if _inherited_stop is not None:
+        request.requested, request.signum = True, _inherited_stop
+        _inherited_stop = None
     if threading.current_thread() is not threading.main_thread():
         yield request
         return
@@ -101,7 +129,7 @@ def ctrl_c_requests_stop() -> Iterator[StopRequest]:
     }
     previous = {}
     for signum, raising in ours.items():
-        if signal.getsignal(signum) is raising:
+        if signal.getsignal(signum) in (raising, _remember_stop):
             previous[signum] = signal.signal(signum, request.handle)
     try:
         yield request

@@ -24,7 +24,7 @@ from typing import Any
 from tqdm import tqdm
 
 from gcs.engine import EngineResult, run_seed
-from gcs.interrupt import Terminated, ctrl_c_requests_stop, restore_raising_handlers
+from gcs.interrupt import Terminated, ctrl_c_requests_stop, defer_stop_signals
 from gcs.live.replay import REPLAY_FILE, FrameSink, ReplayRecorder, write_replay
 from gcs.results import write_results
 from gcs.results.atomic import atomic_write_text
@@ -52,9 +52,9 @@ class SimulateOutcome:
 def _init_worker(q: Any) -> None:
     global _progress_queue
     _progress_queue = q
-    # Forked while the parent's flag-setting handlers were in place: a worker's signals
-    # are its own engine's business.
-    restore_raising_handlers()
+    # A worker's stop signals are its engine's business (kept until it runs), and never
+    # raised while it waits in the pool's code.
+    defer_stop_signals()
 
 
 def _run_reporting(
@@ -105,7 +105,6 @@ def simulate(
     ``replay``: record the first seed's replay (``replay.jsonl.gz``, docs/live.md); ``live``
     gets that seed's frames as they are made (``gcs simulate --live``)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out_dir / "scenario.yaml", dump_scenario_yaml(scenario))
     total = scenario.run.duration_s * len(seeds)
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds)))
     results: dict[int, EngineResult] = {}
@@ -122,6 +121,8 @@ def simulate(
         ),
     )
     try:
+        # From here on a Ctrl-C or SIGTERM ends in the results folder, marked partial.
+        atomic_write_text(out_dir / "scenario.yaml", dump_scenario_yaml(scenario))
         if jobs == 1:
             for seed in seeds:
                 first = seed == seeds[0]

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from gcs.engine import SwarmEngine
-from gcs.interrupt import ctrl_c_requests_stop
+from gcs.interrupt import StopRequest, ctrl_c_requests_stop
 from tests.gcs.smoke_flow import FLOW, SMOKE
 from uav_agent.config import load_scenario
 
@@ -99,3 +99,17 @@ def test_sigterm_stops_gcs_simulate_as_ctrl_c_does(tmp_path: Path, jobs: int) ->
     assert (doc["status"], doc["partial"]) == ("partial", True)
     assert [r["code"] for r in doc["reasons"]][:1] == ["interrupted"]
     assert "Traceback" not in err
+
+
+def test_a_signal_a_forked_worker_takes_with_its_parents_handler_is_kept_not_raised() -> None:
+    # A pool worker forked while the parent's flag handler was in place can get the
+    # parent's forwarded SIGINT inside the fork's own handlers, before its initializer
+    # sets its own: raising there killed the worker with a traceback (CI, loaded machine).
+    inherited = StopRequest()
+    inherited._pid = -1  # as if created in the parent this process was forked from
+    inherited.handle(signal.SIGINT, None)  # must not raise
+    assert not inherited.requested
+    with ctrl_c_requests_stop() as stop:  # the worker's engine: it starts stopped
+        assert (stop.requested, stop.signum) == (True, signal.SIGINT)
+    with ctrl_c_requests_stop() as stop:  # taken once
+        assert not stop.requested
