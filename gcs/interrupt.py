@@ -80,8 +80,7 @@ class StopRequest:
             # its initializer put its own in place): raising here would land in the fork's
             # own handlers ("Exception ignored", a worker dead with a traceback). Keep the
             # request for the engine the worker is about to run.
-            global _inherited_stop
-            _inherited_stop = signum
+            _remember_stop(signum, _frame)
             return
         if self.requested:
             raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt

@@ -81,7 +81,8 @@ def shares_by_node(
     """:func:`frame_shares` keyed by node: ``backlog`` of the nodes with traffic, its split by
     deadline class ``due`` (:meth:`~uav_agent.radio.layer.RadioLayer.due_split`) and the
     ``next_hops`` their data is for, ``positions`` indexed by node id, ``alive`` the live
-    node ids; nodes with no slot are left out."""
+    node ids; nodes with no slot are left out. A node without a split (a SITL agent from
+    before the demand fields) counts its whole backlog as one class."""
     if not backlog:
         return {}
     nodes = sorted(backlog)
@@ -92,7 +93,7 @@ def shares_by_node(
         positions[np.asarray(nodes)],
         positions[np.asarray(sinks, dtype=np.int64)],
         [backlog[k] for k in nodes],
-        [due.get(k, ()) for k in nodes],
+        [due.get(k) or ((0, backlog[k]),) for k in nodes],
         radius_m,
         radio,
     )

@@ -594,11 +594,12 @@ class _Runner:
         if not self.busy:
             return
         acks = self._phase(PhaseKind.DATA, tf)
-        backlog = {k: a.backlog for k, a in acks.items() if a.backlog > 0}
+        queued = {k: a for k, a in acks.items() if a.backlog > 0}
+        backlog = {k: a.backlog for k, a in queued.items()}
         shares = shares_by_node(
             backlog,
-            {k: a.due or ((0, a.backlog),) for k, a in acks.items() if a.backlog > 0},
-            {k: a.data_to for k, a in acks.items() if a.backlog > 0},
+            {k: a.due for k, a in queued.items() if a.due is not None},
+            {k: a.data_to for k, a in queued.items()},
             self._positions() if backlog else np.zeros((0, 2)),
             self._live_nodes(),
             self.params.radio_range_m,

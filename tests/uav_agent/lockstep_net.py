@@ -106,7 +106,7 @@ class LockstepNet:
             backlog = {k: r.backlog for k, r in res.items() if r.backlog > 0}
             live = [k for k in self.drivers if self.alive[k]]
             pos = np.asarray([self.where(k, tf) for k in range(max(self.drivers) + 1)])
-            due = {k: r.due or () for k, r in res.items() if r.backlog > 0}
+            due = {k: r.due for k, r in res.items() if r.due is not None}
             data_to = {k: r.data_to for k, r in res.items() if r.backlog > 0}
             shares = shares_by_node(
                 backlog, due, data_to, pos, live, self.params.radio_range_m, self.params.radio

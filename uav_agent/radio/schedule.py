@@ -254,7 +254,7 @@ def _targets_by_deadline(
     sets_of = g.sets_of
     for c in sorted(classes):
         group = [(i, min(float(n), left[i])) for i, n in classes[c] if left[i] > 0]
-        if len(group) == 1:
+        if len(group) == 1:  # the usual case: what _group_targets gives one node, directly
             i, w = group[0]
             x = min(w, min([capacity[v] for v in sets_of[i]]))
             if x > 0:

@@ -392,8 +392,9 @@ def _decode_demand(
     classes = [c for c, _ in due]
     if any(n < 1 for _, n in due) or classes != sorted(set(classes)):
         raise SyncError(f"{what}: classes must ascend with >= 1 packet each, got {due}")
-    if sum(n for _, n in due) != backlog:
-        raise SyncError(f"{what}: {sum(n for _, n in due)} packets, the backlog says {backlog}")
+    packets = sum(n for _, n in due)
+    if packets != backlog:
+        raise SyncError(f"{what}: {packets} packets, the backlog says {backlog}")
     (n_data,) = _COUNT.unpack_from(data, off)
     off += _COUNT.size
     if len(data) < off + 2 * n_data:
