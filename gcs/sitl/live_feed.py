@@ -4,7 +4,8 @@ The same frames as the engine's (:mod:`gcs.live.replay`), built from what the gr
 knows: the vehicles' true positions (the telemetry monitor), each UAV's role (its latest
 Ack), which UAVs are alive, and the records the agents stream. Routes and TC-Pipe masks
 follow the ``route_up`` / ``route_switch`` / ``route_break`` and ``mask_on`` / ``mask_off``
-records; headings are those of the last move; pipes are not known here (left empty).
+records; pipes follow the sources' ``pipe`` records (shown while the source's route is);
+headings are those of the last move.
 """
 
 from __future__ import annotations
@@ -62,6 +63,7 @@ class SitlFrameBuilder:
         self._covered = bytearray(self._grid[0] * self._grid[1])
         self._seen = 0
         self._routes: dict[str, list[int]] = {}
+        self._pipes: dict[str, list[int]] = {}
         self._masks: dict[int, dict[str, Any]] = {}
         self._last: list[tuple[float, float]] | None = None
         self._heading: list[int] = [0] * scenario.swarm.uavs
@@ -102,6 +104,9 @@ class SitlFrameBuilder:
         records = runner.records
         events = []
         for r in records[self._seen :]:
+            if r.kind == "pipe":
+                self._follow_pipe(r.node_id, r.details)
+                continue
             if r.kind not in EVENT_KINDS:
                 continue
             events.append({"t": round(r.time_s, 3), "node": r.node_id, "kind": r.kind, **r.details})
@@ -112,13 +117,15 @@ class SitlFrameBuilder:
                 self._masks.pop(k, None)
                 self._routes.pop(str(k), None)
         live = {0} | {k for k, up in enumerate(alive, start=1) if up}
+        routes = {k: v for k, v in sorted(self._routes.items()) if set(v) <= live}
         frame: dict[str, Any] = {
             "t": round(float(t), 3),
             "pos": [[round(e, 1), round(m, 1)] for e, m in points],
             "hdg": list(self._heading),
             "role": roles,
-            "routes": {k: v for k, v in sorted(self._routes.items()) if set(v) <= live},
-            "pipes": {},
+            "routes": routes,
+            # As the engine's frames: a source's pipe while its route is shown.
+            "pipes": {k: v for k, v in sorted(self._pipes.items()) if k in routes},
             "masks": [{"node": k, **m} for k, m in sorted(self._masks.items())],
             "cov": sorted(fresh),
             "ev": events,
@@ -128,6 +135,14 @@ class SitlFrameBuilder:
         self._replay.frames.append(frame)
         if self._sink is not None:
             self._sink(frame)
+
+    def _follow_pipe(self, node: int, details: dict[str, Any]) -> None:
+        pipe = details.get("pipe")
+        # The records come from the agents' processes: anything but a list of ids is no pipe.
+        if isinstance(pipe, list) and pipe and all(type(x) is int for x in pipe):
+            self._pipes[str(node)] = sorted(pipe)
+        else:
+            self._pipes.pop(str(node), None)
 
     def _follow(self, node: int, kind: str, details: dict[str, Any]) -> None:
         if kind == "route_up" and isinstance(details.get("route"), list):

@@ -39,6 +39,7 @@ KINDS = {
     "mask_off",
     "relay_on",
     "relay_off",
+    "pipe",
 }
 
 ids = st.one_of(st.integers(0, 6), st.integers(0, 0xFFFF))
@@ -220,6 +221,13 @@ def test_random_mobility_run_keeps_the_records_consistent(scheme: str) -> None:
                 assert up
                 up = False
         assert up == (net.route(source) is not None)
+        # A pipe record names the source's current pipe: distinct node ids, the source in it
+        # (the live map draws it), or empty when the pipe is forgotten.
+        for r in net.records:
+            if r.kind == "pipe" and r.details["flow"] == source:
+                members = r.details["pipe"]
+                assert len(set(members)) == len(members)
+                assert not members or source in members
     # Masks and relay roles come in on/off pairs per node: at most one mask (a Hello has
     # one), at most one relay role per flow, left on at the end.
     for on, off, most in (("mask_on", "mask_off", 1), ("relay_on", "relay_off", 2)):

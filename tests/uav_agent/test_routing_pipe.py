@@ -200,6 +200,10 @@ def test_notify_source_reaches_the_source_with_the_pipe() -> None:
     assert isinstance(source, PipeRouting)
     assert source.pipe_nodes(1) == (0, 1, 2, 3, 4, 5)
     assert source.pipe_nodes(99) == ()
+    # Three Notify_Sources drew the same pipe: one ``pipe`` record, when the first came.
+    pipes = net.records_of("pipe", node=1)
+    assert [r.details for r in pipes] == [{"flow": 1, "pipe": [0, 1, 2, 3, 4, 5]}]
+    assert pipes[0].time_s == pytest.approx(7.008)
 
 
 def test_lifetime_below_ttl_switches_inside_the_pipe_without_a_break() -> None:
@@ -239,7 +243,7 @@ def test_no_admissible_route_in_the_pipe_rediscovers_and_keeps_the_route() -> No
     net.move(1, 10.1, velocity=(0.0, 10.0))
     net.run_until(19.01)
     kinds = [r.kind for r in net.records if r.node_id == 1]
-    assert kinds[:4] == ["discovery", "rrep_choice", "route_up", "rediscovery"]
+    assert kinds[:5] == ["discovery", "rrep_choice", "route_up", "pipe", "rediscovery"]
     (redisc,) = net.records_of("rediscovery")
     assert redisc.details == {"flow": 1, "route": [1, 2, 0], "reason": "lifetime"}
     assert redisc.time_s == pytest.approx(19.008)

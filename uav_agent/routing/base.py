@@ -26,6 +26,10 @@ which is the source node's id):
   starts while the route keeps carrying the flow (make before break; not a break).
 * ``mask_on`` / ``mask_off`` {flow, cell: [ix, iy], orientation}: TC-Pipe mask announced
   by a route node / retracted.
+* ``pipe`` {flow, pipe: [ids]}: Pipe schemes: the source's pipe (its route and the nodes
+  the last Notify_Source lists, ascending) whenever a Notify_Source changes that set, and
+  ``[]`` when a new route drops it until its first Notify_Source. For displays (the SITL
+  live map); no metric reads it.
 * ``relay_on`` / ``relay_off`` {flow, point: [e, n]}: Relay: a node became a relay / stopped.
 
 Values the schemes use beyond those (see each scheme's module): ``route_switch`` reasons

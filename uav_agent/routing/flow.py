@@ -220,6 +220,8 @@ class SourceFlow:
     candidates: dict[tuple[int, ...], CandidateRoute] = field(default_factory=dict)
     notify: NotifySource | None = None
     """The last Notify_Source for the active route: the pipe a repair searches."""
+    pipe_recorded: tuple[int, ...] = ()
+    """The pipe the last ``pipe`` record gave (empty since the route last changed)."""
     ignored: Counter[tuple[FlowState, FlowEvent]] = field(default_factory=Counter)
     repair_cut_s: float = -math.inf
     """When the last of the cuts below was made. A repair excludes every link and node that

@@ -287,10 +287,10 @@ class PipeRouting(ReactiveRouting):
             if chosen.nodes == flow.route:
                 flow.admissible = admissible
                 return
-            flow.notify = None
+            self._forget_pipe(now, flow)
             self._switch(now, flow, chosen.nodes, "rediscovery", admissible)
             return
-        flow.notify = None  # a new pipe forms around the new route
+        self._forget_pipe(now, flow)  # a new pipe forms around the new route
         self._set_up(now, flow, chosen.nodes, "discovery", admissible)
 
     def _next_setup_id(self, flow: SourceFlow) -> int:
@@ -335,6 +335,22 @@ class PipeRouting(ReactiveRouting):
         ids = {n.node_id for n in flow.notify.nodes} | set(flow.notify.route)
         return tuple(sorted(ids))
 
+    def _take_notify(self, now: float, flow: SourceFlow, notify: NotifySource) -> None:
+        """Keep ``notify`` as the flow's pipe; a ``pipe`` record when its node set changed
+        (a ground station that sees only the records draws the pipe from them)."""
+        flow.notify = notify
+        pipe = self.pipe_nodes(flow.flow_id)
+        if pipe != flow.pipe_recorded:
+            flow.pipe_recorded = pipe
+            self._record(now, "pipe", {"flow": flow.flow_id, "pipe": list(pipe)})
+
+    def _forget_pipe(self, now: float, flow: SourceFlow) -> None:
+        """No pipe until the new route's first Notify_Source (an empty ``pipe`` record)."""
+        flow.notify = None
+        if flow.pipe_recorded:
+            flow.pipe_recorded = ()
+            self._record(now, "pipe", {"flow": flow.flow_id, "pipe": []})
+
     def _snapshot(self, now: float, notify: NotifySource) -> PipeSnapshot:
         nodes, links = pipe_region(self.node, now, self.params, self.interfering_links(now))
         return PipeSnapshot.from_notify(notify, now, self.me, nodes, links)
@@ -342,7 +358,7 @@ class PipeRouting(ReactiveRouting):
     def _recheck_route(self, now: float, flow: SourceFlow, trigger: Trigger) -> None:
         assert trigger.notify is not None and flow.route is not None
         cost = self.params.cost
-        flow.notify = trigger.notify
+        self._take_notify(now, flow, trigger.notify)
         flow.deadline_s = self._active_deadline(now)
         pipe = self._snapshot(now, trigger.notify)
         route = flow.route
@@ -381,7 +397,8 @@ class PipeRouting(ReactiveRouting):
         flow.deadline_s = self._active_deadline(now)
 
     def _keep_notify(self, now: float, flow: SourceFlow, trigger: Trigger) -> None:
-        flow.notify = trigger.notify  # the freshest pipe, should the old route break
+        assert trigger.notify is not None
+        self._take_notify(now, flow, trigger.notify)  # the freshest pipe, should it break
 
     def _drop_route(self, now: float, flow: SourceFlow, trigger: Trigger) -> None:
         # The old route failed a unicast: gone. The running discovery (or RREP window)

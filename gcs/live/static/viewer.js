@@ -19,11 +19,13 @@ const state = {
   events: [],
   framesWhileRunning: 0,
   lastRouteIndex: -1, // the newest frame with a route up
+  lastPipeIndex: -1, // the newest frame with a pipe
 };
 
 // What the tests (and a curious user) can read: what the page has drawn last.
 window.__liveState = { ready: false, mode: "", frames: 0, t: null, uavsDrawn: 0, aliveDrawn: 0,
-  routesDrawn: 0, connected: false, ended: false, framesWhileRunning: 0, lastRouteIndex: -1 };
+  routesDrawn: 0, pipesDrawn: 0, connected: false, ended: false, framesWhileRunning: 0, lastRouteIndex: -1,
+  lastPipeIndex: -1 };
 
 const $ = (id) => document.getElementById(id);
 const canvas = $("map");
@@ -125,6 +127,7 @@ function draw() {
     ctx.stroke();
   }
 
+  let pipesDrawn = 0;
   if (layer("pipes")) {
     for (const [flow, nodes] of Object.entries(f.pipes)) {
       ctx.strokeStyle = colourOf(flow);
@@ -136,6 +139,7 @@ function draw() {
         ctx.arc(X(p[0]), Y(p[1]), 11, 0, 2 * Math.PI);
         ctx.stroke();
       }
+      if (nodes.length > 0) pipesDrawn++;
     }
   }
 
@@ -199,7 +203,7 @@ function draw() {
     uavsDrawn++;
   }
 
-  Object.assign(window.__liveState, { t: f.t, uavsDrawn, aliveDrawn, routesDrawn });
+  Object.assign(window.__liveState, { t: f.t, uavsDrawn, aliveDrawn, routesDrawn, pipesDrawn });
   updateStatus(f, aliveDrawn);
 }
 
@@ -209,7 +213,7 @@ function updateStatus(f, aliveCount) {
   const ls = window.__liveState;
   Object.assign(ls, { mode: state.mode, frames: state.frames.length, connected: state.connected,
     ended: state.ended !== null, framesWhileRunning: state.framesWhileRunning,
-    lastRouteIndex: state.lastRouteIndex });
+    lastRouteIndex: state.lastRouteIndex, lastPipeIndex: state.lastPipeIndex });
   const slider = $("slider");
   slider.max = String(Math.max(0, state.frames.length - 1));
   slider.value = String(state.idx);
@@ -251,6 +255,7 @@ function addFrame(frame) {
   state.frames.push(frame);
   markCovered(frame.cov, state.frames.length - 1);
   if (Object.keys(frame.routes).length) state.lastRouteIndex = state.frames.length - 1;
+  if (Object.values(frame.pipes).some((p) => p.length > 0)) state.lastPipeIndex = state.frames.length - 1;
   state.events.push(...frame.ev);
   return true;
 }
@@ -260,6 +265,7 @@ function setHeader(header) {
   state.frames = [];
   state.events = [];
   state.lastRouteIndex = -1;
+  state.lastPipeIndex = -1;
   resetCoverage();
   $("title").textContent = `${header.scenario} · seed ${header.seed} · ${header.scheme} · ${header.n_uavs} UAVs`;
 }

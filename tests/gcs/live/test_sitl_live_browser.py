@@ -30,17 +30,21 @@ def test_live_page_follows_a_sitl_run(page: Any, tmp_path: Path) -> None:
             arg=reported,
             timeout=WAIT_MS,
         )
+        # TC-Pipe: the page draws a route and its pipe (from the source's pipe records).
         page.wait_for_function(
-            "window.__liveState.ended && window.__liveState.lastRouteIndex >= 0",
+            "window.__liveState.ended && window.__liveState.lastPipeIndex >= 0",
             timeout=WAIT_MS * 3,
         )
-        index = page.evaluate("window.__liveState.lastRouteIndex")
+        index = page.evaluate("window.__liveState.lastPipeIndex")
         page.evaluate(
             "i => { const s = document.getElementById('slider'); s.value = String(i);"
             " s.dispatchEvent(new Event('input')); }",
             index,
         )
-        page.wait_for_function("window.__liveState.routesDrawn >= 1", timeout=WAIT_MS)
+        page.wait_for_function(
+            "window.__liveState.routesDrawn >= 1 && window.__liveState.pipesDrawn >= 1",
+            timeout=WAIT_MS,
+        )
         shot = tmp_path / "sitl_live.png"
         page.screenshot(path=str(shot))
         keep_shot(shot)
@@ -50,6 +54,8 @@ def test_live_page_follows_a_sitl_run(page: Any, tmp_path: Path) -> None:
         replay = read_replay(out / REPLAY_FILE)
         assert replay.header["n_uavs"] == reported
         assert any(f["routes"] for f in replay.frames)
+        piped = [f for f in replay.frames if any(f["pipes"].values())]
+        assert piped and all(set(f["pipes"]) <= set(f["routes"]) for f in piped)
     finally:
         stop(proc)
     assert proc.returncode == 0
