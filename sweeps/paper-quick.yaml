@@ -5,7 +5,7 @@
 # are not by 1500 s. 50 runs.
 #   gcs sweep sweeps/paper-quick.yaml --out results/paper-quick
 name: paper-quick
-description: "Every figure's points, one seed, 1500-s runs: a check in minutes"
+description: "Every figure's points, one seed, 1500-s runs: a check in under an hour on 2 cores"
 schemes: [tc-pipe, pipe, aodv, relay, concov-pipe]
 seeds: {count: 1, first: 1}
 set:
