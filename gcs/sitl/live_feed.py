@@ -49,6 +49,14 @@ def start_feed(
     return SitlFrameBuilder(scenario, seed, sink), live
 
 
+def _ints(value: Any) -> list[int] | None:
+    """``value`` if it is a list of ints (node ids, a cell), else None: the records come from
+    the agents' processes, and a malformed one is no route, mask or pipe, never a crash."""
+    if isinstance(value, list) and all(type(x) is int for x in value):
+        return list(value)
+    return None
+
+
 class SitlFrameBuilder:
     """Pass :meth:`observe` as ``SitlOptions.observer``; ``to_bytes()`` is the replay."""
 
@@ -137,28 +145,29 @@ class SitlFrameBuilder:
             self._sink(frame)
 
     def _follow_pipe(self, node: int, details: dict[str, Any]) -> None:
-        pipe = details.get("pipe")
-        # The records come from the agents' processes: anything but a list of ids is no pipe.
-        if isinstance(pipe, list) and pipe and all(type(x) is int for x in pipe):
+        pipe = _ints(details.get("pipe"))
+        if pipe:
             self._pipes[str(node)] = sorted(pipe)
         else:
             self._pipes.pop(str(node), None)
 
     def _follow(self, node: int, kind: str, details: dict[str, Any]) -> None:
-        if kind == "route_up" and isinstance(details.get("route"), list):
-            self._routes[str(node)] = [int(x) for x in details["route"]]
-        elif kind == "route_switch" and isinstance(details.get("new"), list):
-            self._routes[str(node)] = [int(x) for x in details["new"]]
+        if kind in ("route_up", "route_switch"):
+            route = _ints(details.get("route" if kind == "route_up" else "new"))
+            if route is not None:
+                self._routes[str(node)] = route
         elif kind == "route_break":
             self._routes.pop(str(node), None)
-        elif kind == "mask_on" and isinstance(details.get("cell"), list):
-            east_west = str(details.get("orientation", "")).replace("_", "-") == "east-west"
-            self._masks[node] = {
-                "cell": [int(x) for x in details["cell"]],
-                "orientation": "east-west" if east_west else "north-south",
-                "half_long": self._half[0],
-                "half_short": self._half[1],
-            }
+        elif kind == "mask_on":
+            cell = _ints(details.get("cell"))
+            if cell is not None:
+                east_west = str(details.get("orientation", "")).replace("_", "-") == "east-west"
+                self._masks[node] = {
+                    "cell": cell,
+                    "orientation": "east-west" if east_west else "north-south",
+                    "half_long": self._half[0],
+                    "half_short": self._half[1],
+                }
         elif kind == "mask_off":
             self._masks.pop(node, None)
 

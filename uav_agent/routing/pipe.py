@@ -134,6 +134,11 @@ from uav_agent.routing.table import RouteEntry
 _log = logging.getLogger(__name__)
 
 
+def _pipe_ids(notify: NotifySource) -> tuple[int, ...]:
+    """The pipe a Notify_Source draws: its route and the nodes it lists, ascending."""
+    return tuple(sorted({n.node_id for n in notify.nodes} | set(notify.route)))
+
+
 def _fallback_key(c: CandidateRoute) -> tuple[int, float, float, tuple[int, ...]]:
     m = c.metrics
     return (m.hop_count, -m.rlt_s, -m.en_pct, c.nodes)
@@ -332,14 +337,13 @@ class PipeRouting(ReactiveRouting):
         flow = self.sources.get(flow_id)
         if flow is None or flow.notify is None:
             return ()
-        ids = {n.node_id for n in flow.notify.nodes} | set(flow.notify.route)
-        return tuple(sorted(ids))
+        return _pipe_ids(flow.notify)
 
     def _take_notify(self, now: float, flow: SourceFlow, notify: NotifySource) -> None:
         """Keep ``notify`` as the flow's pipe; a ``pipe`` record when its node set changed
         (a ground station that sees only the records draws the pipe from them)."""
         flow.notify = notify
-        pipe = self.pipe_nodes(flow.flow_id)
+        pipe = _pipe_ids(notify)
         if pipe != flow.pipe_recorded:
             flow.pipe_recorded = pipe
             self._record(now, "pipe", {"flow": flow.flow_id, "pipe": list(pipe)})

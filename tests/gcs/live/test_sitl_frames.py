@@ -69,14 +69,18 @@ def test_a_pipe_shows_while_its_route_does_and_follows_the_pipe_records() -> Non
     assert frames.frames[-1]["routes"] == {} and frames.frames[-1]["pipes"] == {}
 
 
-def test_a_malformed_pipe_record_is_no_pipe() -> None:
+def test_a_malformed_pipe_route_or_mask_record_is_ignored() -> None:
     runner, frames = FakeRunner(), _builder()
     runner.records += [
         Record(1.0, 2, "route_up", {"flow": 2, "route": [2, 1, 0], "hops": 2}),
         Record(1.1, 2, "pipe", {"flow": 2, "pipe": [0, 1, 2]}),
         Record(1.2, 2, "pipe", {"flow": 2, "pipe": ["x", 1]}),
         Record(1.3, 1, "pipe", {"flow": 1, "pipe": "0,1"}),
+        # The same check guards routes and masks: a malformed one is ignored, no crash.
+        Record(1.4, 4, "route_up", {"flow": 4, "route": [4, "x", 0], "hops": 2}),
+        Record(1.5, 3, "mask_on", {"flow": 2, "cell": ["a", 1], "orientation": "east_west"}),
     ]
     frames.observe(runner, 2.0)
     assert frames.frames[-1]["pipes"] == {}
     assert frames.frames[-1]["routes"] == {"2": [2, 1, 0]}
+    assert frames.frames[-1]["masks"] == []
