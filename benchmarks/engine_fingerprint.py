@@ -53,7 +53,12 @@ CASES: dict[str, tuple[str, list[str]]] = {
         ],
     ),
     "c4aodv40": ("c4-40ms.yaml", ["routing.scheme=aodv", *_window(700, 200)]),
-    "relay": ("c1.yaml", ["routing.scheme=relay", *_window(700, 200)]),
+    # C3: the target is found early, so relays take their roles (C1's is not found by 700 s).
+    "relay": ("c3.yaml", ["routing.scheme=relay", *_window(700, 200)]),
+    "relay40": (
+        "c3.yaml",
+        ["routing.scheme=relay", "swarm.speed_mps=40", "swarm.uavs=30", *_window(700, 200)],
+    ),
     "concov": ("c4.yaml", ["routing.scheme=concov-pipe", *_window(700, 200)]),
     "random_waypoint": (
         "defaults.yaml",

@@ -274,6 +274,9 @@ routing:
   # Relay: joining its circle from the centre, a plane gets max(r, 2 r_min) + this much flight
   # from it (fw_sim: up to 1.5 s at 15-40 m/s).
   relay_settle_lag_s: 1.6  # [s] in [0, 86400]
+  # Relay: a new relay circles through its position, tangent to its track; it gets r + this much
+  # flight from the centre (fw_sim: up to 1.03 s at 15-40 m/s).
+  relay_tangent_lag_s: 1.1  # [s] in [0, 86400]
   # Relay: a route link must stay this much inside R while both ends loiter (centre distance +
   # both reaches <= R - margin).
   relay_link_margin_m: 50.0  # [m] in [0, 1000000]

@@ -81,7 +81,7 @@ def test_hop_count_comes_from_the_bs_hellos() -> None:
 
 def test_malformed_frames_are_counted_and_dropped() -> None:
     a = agent(1)
-    for blob in (b"", b"\x50", b"garbage" * 10, bytes.fromhex("5002010005") + b"\x00" * 5):
+    for blob in (b"", b"\x50", b"garbage" * 10, bytes.fromhex("5003010005") + b"\x00" * 5):
         a.on_frame(1.0, blob)
     assert a.counters["frames_malformed"] == 4
     assert len(a.neighbours) == 0

@@ -24,7 +24,7 @@ BURST = DataBurst(7, 1000, 30, 1000.5, 1500 * 8 / 3.5e6, 3.0, 1)
 PACKET = DataBurstPacket.from_burst(BURST, 12, 20, 0x01020304, 1500)
 # Worked field by field in docs/wire-format.md.
 PACKET_HEX = (
-    "50020a001d"  # header: magic, version 2, DATA_BURST (10), body 29 bytes
+    "50030a001d"  # header: magic, version 3, DATA_BURST (10), body 29 bytes
     "000c"  # sender 12
     "0014"  # next hop 20
     "01020304"  # frame seq

@@ -59,7 +59,7 @@ FULL = Hello(
 )
 # Worked field by field in docs/wire-format.md.
 FULL_HEX = (
-    "5002010055"  # header: magic, version 2, HELLO, body 85 bytes
+    "5003010055"  # header: magic, version 3, HELLO, body 85 bytes
     "0007"  # node id 7
     "0001e240"  # send time 123456 ms
     "000498b2"
@@ -105,7 +105,7 @@ MINIMAL = Hello(
     il=0,
 )
 MINIMAL_HEX = (
-    "5002010047"
+    "5003010047"
     "0001"
     "00000000"
     "00000000"
@@ -206,7 +206,8 @@ B = HEADER_SIZE  # body offsets below are relative to the body
         (bytes.fromhex(MINIMAL_HEX) + b"\x00", "Header.body_length"),
         (corrupt(MINIMAL_HEX, 0, 0x51), "Header.magic"),
         (corrupt(MINIMAL_HEX, 1, 1), "Header.version"),  # version 1 (no planned route)
-        (corrupt(MINIMAL_HEX, 1, 3), "Header.version"),
+        (corrupt(MINIMAL_HEX, 1, 2), "Header.version"),  # version 2 (RREQ without circle)
+        (corrupt(MINIMAL_HEX, 1, 4), "Header.version"),
         (corrupt(MINIMAL_HEX, 2, 0), "Header.type"),
         (corrupt(MINIMAL_HEX, 2, 2), "HELLO: header type is RREQ"),
         (corrupt(MINIMAL_HEX, B + 18, 0x00), "Hello.next_waypoint_cell"),  # (0, 255)

@@ -13,7 +13,7 @@ from uav_agent.mesh.pheromone_map import PheromoneMapShare, packed_size
 # A 3 x 2 map (nx = 3, ny = 2): codes 63, 0, 1 / 2, 32, 5 sent by node 7 at t = 1.5 s.
 TINY = PheromoneMapShare(7, 1.5, np.array([[63, 0, 1], [2, 32, 5]], dtype=np.uint8))
 TINY_HEX = (
-    "500208000d"  # header: magic, version 1, type 8 (PHEROMONE_MAP), body 13 bytes
+    "500308000d"  # header: magic, version 3, type 8 (PHEROMONE_MAP), body 13 bytes
     "0007000005dc0302"  # node 7, 1500 ms, nx 3, ny 2
     "fc00428050"  # 111111 000000 000001 000010 100000 000101, then 4 zero bits
 )
@@ -33,7 +33,7 @@ def test_bits_are_packed_msb_first() -> None:
     bits = "".join(f"{b:08b}" for b in body)
     expected = "".join(f"{c:06b}" for c in (63, 0, 1, 2, 32, 5))
     assert bits[:36] == expected and bits[36:] == "0000"
-    assert data[:5].hex() == "500208000d"
+    assert data[:5].hex() == "500308000d"
     assert data[5:13].hex() == "0007000005dc0302"
 
 
@@ -64,7 +64,7 @@ def test_nonzero_padding_is_refused() -> None:
 @settings(max_examples=500, deadline=None)
 @given(st.binary(max_size=64))
 def test_random_bytes_only_raise_wire_format_error(data: bytes) -> None:
-    for blob in (data, bytes.fromhex("500208") + data):
+    for blob in (data, bytes.fromhex("500308") + data):
         try:
             share = PheromoneMapShare.decode(blob)
         except WireFormatError:

@@ -28,9 +28,9 @@ from uav_agent.mobility.records import NeighbourView, OracleView, OwnState, wayp
 REPO_SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
 WIDE16 = WidePheromoneMapShare(7, 1.5, 16, np.array([[65535, 0, 1], [2, 32768, 5]], np.uint16))
-WIDE16_HEX = "50020b00150007000005dc030210ffff00000001000280000005"
+WIDE16_HEX = "50030b00150007000005dc030210ffff00000001000280000005"
 WIDE8 = WidePheromoneMapShare(7, 1.5, 8, np.array([[255, 0, 1], [2, 128, 5]], np.uint16))
-WIDE8_HEX = "50020b000f0007000005dc030208ff0001028005"
+WIDE8_HEX = "50030b000f0007000005dc030208ff0001028005"
 
 
 def _nb(node: int, position: tuple[float, float]) -> NeighbourView:
@@ -117,7 +117,7 @@ def test_unencodable_wide_shares_are_refused(bits: int, codes: np.ndarray, field
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=48))
 def test_random_wide_bytes_only_raise_wire_format_error(data: bytes) -> None:
-    for blob in (data, bytes.fromhex("50020b") + data):
+    for blob in (data, bytes.fromhex("50030b") + data):
         try:
             share = WidePheromoneMapShare.decode(blob)
         except WireFormatError:

@@ -30,6 +30,10 @@ class Packet(Protocol):
 
 
 RREQ = Rreq(7, 0x01020304, 0, 2, (3012.34, -1500.5), 9, 45.6, 87.65, (7, 12))
+# The same RREQ from a Relay node: the circle it flies if it becomes a relay (version 3).
+RREQ_CIRCLE = Rreq(
+    7, 0x01020304, 0, 2, (3012.34, -1500.5), 9, 45.6, 87.65, (7, 12), ((2950.5, -1400.25), 103.6)
+)
 RREP = Rrep(7, 0x01020304, 0, 3, 11, 45.6, 55.5, (7, 12, 20, 0))
 RERR = Rerr(12, (Unreachable(0, 5), Unreachable(7, 0x01020304)))
 NOTIFY = NotifySource(
@@ -46,18 +50,22 @@ SETUP = RouteSetup(7, 7, 0x01020304, (7, 12, 20, 0))
 
 # Quoted in docs/wire-format.md, one per packet type.
 VECTORS: list[tuple[Any, str]] = [
-    (RREQ, "500202001c000701020304000002000498b2fffdb5de000901c8223d020007000c"),
-    (RREP, "5002030018000701020304000003000b01c815ae040007000c00140000"),
-    (RERR, "500204000f000c02000000000005000701020304"),
+    (RREQ, "500302001c000701020304000002000498b2fffdb5de000901c8223d020007000c"),
+    (
+        RREQ_CIRCLE,
+        "5003020026000701020304000002000498b2fffdb5de000901c8223d020007000c0004808afffddd07040c",
+    ),
+    (RREP, "5003030018000701020304000003000b01c815ae040007000c00140000"),
+    (RERR, "500304000f000c02000000000005000701020304"),
     (
         NOTIFY,
-        "5002050027000000070001e240030007000c0000020007223d02000c15ae04020007000c01c8000c00000bb8",
+        "5003050027000000070001e240030007000c0000020007223d02000c15ae04020007000c01c8000c00000bb8",
     ),
-    (DATA, "50020600170001000700000000002a000f4434000f4fec0003686921"),
-    (ACK, "5002070006000c01020304"),
-    (SETUP, "50020900110007000701020304040007000c00140000"),
+    (DATA, "50030600170001000700000000002a000f4434000f4fec0003686921"),
+    (ACK, "5003070006000c01020304"),
+    (SETUP, "50030900110007000701020304040007000c00140000"),
 ]
-IDS = [type(p).__name__ for p, _ in VECTORS]
+IDS = [type(p).__name__ + ("Circle" if p is RREQ_CIRCLE else "") for p, _ in VECTORS]
 
 
 @pytest.mark.parametrize(("packet", "hex_"), VECTORS, ids=IDS)
@@ -77,6 +85,7 @@ def test_docs_quote_the_pinned_vectors() -> None:
     ("packet", "size"),
     [
         (RREQ, 5 + 24 + 2 * 2),
+        (RREQ_CIRCLE, 5 + 24 + 2 * 2 + 10),
         (RREP, 5 + 16 + 2 * 4),
         (RERR, 5 + 3 + 6 * 2),
         (NOTIFY, 5 + 11 + 2 * 3 + 5 * 2 + 6 * 2),
@@ -112,11 +121,16 @@ def test_truncation_and_trailing_bytes_are_refused(packet: Any, _hex: str) -> No
     body = data[5:]
     ptype = PacketType(data[2])
     name = type(packet).__name__
+    circle = getattr(packet, "sender_circle", 0)
     for cut in range(len(body)):
+        if circle is not None and cut == len(body) - 10 and name == "Rreq":
+            continue  # the same RREQ without its optional circle: valid
         with pytest.raises(WireFormatError, match=rf"^{name}\.\w+: truncated"):
             type(packet).decode(frame(ptype, body[:cut]))
+    # A plain RREQ's next bytes would be its optional circle (10): what follows is trailing.
+    extra = b"\x00" * 9 + b"\x01" + b"\x00" if circle is None else b"\x00"
     with pytest.raises(WireFormatError, match=rf"^{name}\.end: 1 unexpected trailing bytes"):
-        type(packet).decode(frame(ptype, body + b"\x00"))
+        type(packet).decode(frame(ptype, body + extra))
     with pytest.raises(WireFormatError, match=r"^Header\.body_length"):
         type(packet).decode(data[:-1])
 
@@ -127,6 +141,13 @@ def test_truncation_names_the_field() -> None:
         Rreq.decode(frame(PacketType.RREQ, body[:4]))
     with pytest.raises(WireFormatError, match=r"^Rreq\.path: truncated"):
         Rreq.decode(frame(PacketType.RREQ, body[:-1]))
+    cbody = RREQ_CIRCLE.encode()[5:]
+    for cut in (1, 9):
+        with pytest.raises(WireFormatError, match=r"^Rreq\.sender_circle: truncated"):
+            Rreq.decode(frame(PacketType.RREQ, cbody[:-cut]))
+    zero_radius = cbody[:-2] + b"\x00\x00"
+    with pytest.raises(WireFormatError, match=r"^Rreq\.sender_circle: radius 0"):
+        Rreq.decode(frame(PacketType.RREQ, zero_radius))
     nbody = NOTIFY.encode()[5:]
     with pytest.raises(WireFormatError, match=r"^NotifySource\.links: truncated"):
         NotifySource.decode(frame(PacketType.NOTIFY_SOURCE, nbody[:-2]))
@@ -134,7 +155,7 @@ def test_truncation_names_the_field() -> None:
 
 def test_route_setup_layout() -> None:
     data = SETUP.encode()
-    assert data[:5].hex() == "5002090011"  # ROUTE_SETUP, body 9 + 2 * 4 = 17 bytes
+    assert data[:5].hex() == "5003090011"  # ROUTE_SETUP, body 9 + 2 * 4 = 17 bytes
     body = data[5:]
     assert body[0:2].hex() == "0007"  # flow id
     assert body[2:4].hex() == "0007"  # source id
@@ -194,6 +215,14 @@ def test_wrong_type_is_refused() -> None:
         (Rreq(1, 0, 0, 0, (0.0, 0.0), 0, 6553.6, 0.0, ()), r"^Rreq\.rlt_r: 65536 out of range"),
         (Rreq(1, 0, 0, 256, (0.0, 0.0), 0, 0.0, 0.0, ()), r"^Rreq\.hop_count: 256 out of"),
         (Rreq(1, 0, 0, 0, (float("nan"), 0.0), 0, 0.0, 0.0, ()), r"^Rreq\.sender_position"),
+        (
+            Rreq(1, 0, 0, 0, (0.0, 0.0), 0, 0.0, 0.0, (), ((0.0, 0.0), 0.04)),
+            r"^Rreq\.sender_circle: radius 0.04 m must be > 0",
+        ),
+        (
+            Rreq(1, 0, 0, 0, (0.0, 0.0), 0, 0.0, 0.0, (), ((0.0, 0.0), 6553.6)),
+            r"^Rreq\.sender_circle: 65536 out of range",
+        ),
         (Rrep(1, 0, 0, 0, 0, 0.0, 0.0, tuple(range(256))), r"^Rrep\.route: 256 ids"),
         (Rrep(1, 1 << 32, 0, 0, 0, 0.0, 0.0, ()), r"^Rrep\.rreq_id: 4294967296 out of"),
         (Rerr(1, (Unreachable(70000, 0),)), r"^Rerr\.unreachable: 70000 out of"),

@@ -3,6 +3,7 @@ point and keep the role until a relay fails."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from fw_sim.model.params import AirframeParams
 from gcs.engine import SwarmEngine
 from tests.uav_agent.routing_net import RoutingNet
 from uav_agent.config import load_scenario
+from uav_agent.mesh.routing_packets import Rreq
 from uav_agent.routing.relay import (
     RelayParams,
     RelayRouting,
@@ -21,6 +23,8 @@ from uav_agent.routing.relay import (
     loiter_reach_m,
     min_turn_radius_m,
     steady_radius_m,
+    tangent_circle,
+    tangent_reach_m,
 )
 from uav_agent.routing.rerr import FlowError, make_rerrs
 
@@ -105,6 +109,55 @@ def test_fw_sim_planes_told_to_circle_their_own_position_stay_within_the_reach(
     assert worst > reach - 70.0  # the bound is not idly loose
 
 
+def test_the_tangent_circle_runs_through_the_position_on_the_side_nearer_the_previous_hop() -> None:
+    p, v = (1000.0, 2000.0), (30.0, 40.0)  # heading 37 deg east of north, 50 m/s
+    for toward, clockwise in (((2000.0, 1000.0), True), ((0.0, 3000.0), False)):
+        centre, cw = tangent_circle(p, v, 80.0, toward)
+        assert cw is clockwise
+        radial = (p[0] - centre[0], p[1] - centre[1])
+        assert math.hypot(*radial) == pytest.approx(80.0, abs=0.01)  # through the position
+        assert radial[0] * v[0] + radial[1] * v[1] == pytest.approx(0.0, abs=1.0)  # tangent
+        # Flying along v on a clockwise circle, the centre is on the right: cross(v, c - p) < 0.
+        cross = v[0] * (centre[1] - p[1]) - v[1] * (centre[0] - p[0])
+        assert (cross < 0.0) is clockwise
+    assert tangent_reach_m(103.6, 40.0, RelayParams()) == pytest.approx(103.6 + 44.0)
+
+
+@pytest.mark.parametrize("bank", [45.0, 60.0])
+@pytest.mark.parametrize("speed", [15.0, 20.0, 30.0, 40.0])
+def test_fw_sim_planes_told_to_circle_through_their_position_stay_within_the_tangent_reach(
+    speed: float, bank: float
+) -> None:
+    # A new relay: on the circle, heading along it, at any bank (even the limit the other
+    # way), when told to loiter; it must stay within tangent_reach_m of the centre.
+    p = RelayParams(max_bank_deg=bank)
+    r = steady_radius_m(speed, p, 100.0)
+    reach = tangent_reach_m(r, speed, p)
+    old_reach = loiter_reach_m(r, speed, p)
+    worst = 0.0
+    for heading in np.linspace(0.0, 2 * math.pi, 6, endpoint=False):
+        for bank0 in (-bank, 0.0, bank):
+            for toward in ((-5000.0, 0.0), (5000.0, 0.0)):
+                af = AirframeParams(cruise_speed=speed, max_speed=50.0, max_bank_deg=bank)
+                fleet = Fleet(1, af, dt=0.2)
+                fleet.flying[:] = True
+                fleet.speed[:] = speed
+                fleet.heading[:] = heading
+                fleet.bank[:] = math.radians(bank0)
+                velocity = (speed * math.sin(heading), speed * math.cos(heading))
+                centre, cw = tangent_circle((0.0, 0.0), velocity, r, toward)
+                fleet.set_loiter(0, centre, r, cw)
+                for k in range(600):  # 120 s
+                    fleet.step()
+                    d = math.hypot(fleet.east[0] - centre[0], fleet.north[0] - centre[1])
+                    worst = max(worst, d)
+                    if k >= 400:  # after 80 s: on the circle
+                        assert d == pytest.approx(r, abs=0.5)
+    assert worst <= reach
+    assert worst > r + 0.3 * (reach - r)  # the bound is not idly loose
+    assert reach < old_reach  # what joining on the tangent saves
+
+
 # --- route choice and the relays' circle -------------------------------------------------------
 
 
@@ -113,6 +166,47 @@ def test_the_route_avoids_a_link_too_long_to_survive_loitering() -> None:
     assert net.route(1) == (1, 3, 4, 0)
     assert relay_at(net, 2).counters["rreq_loiter_link"] >= 1  # A refused S's copy
     assert relay_at(net, 2).relay_circle(net.now) is None
+
+
+def test_at_40_mps_relays_joining_on_their_tangent_keep_links_a_centred_circle_cannot() -> None:
+    # A and B fly east at 40 m/s (steady radius 103.6 m, tangent reach 147.6 m; a circle
+    # centred on itself would reach 252.4 m) and are at x = 3000 when S's RREQ arrives.
+    # S (static, source: 100 m) is 700 m north of A, A 550 m north of B, B 400 m north of
+    # the BS. Centred circles: 700 + 100 + 252 and 550 + 2 x 252 exceed 950 m: no route.
+    # On the tangent, each circle on the side of its previous hop: 596 + 100 + 148,
+    # 550 + 2 x 148 and 504 + 148 + 0 are all within 950 m.
+    t_rreq = T0 + 0.001
+    layout = {
+        1: (3000.0, 1850.0),
+        2: (3000.0 - 40 * t_rreq, 1150.0),
+        3: (3000.0 - 40 * t_rreq, 600.0),
+    }
+    net = RoutingNet("relay", layout, velocities={2: (40.0, 0.0), 3: (40.0, 0.0)})
+    net.run_until(T0)
+    net.start_flow(1)
+    net.run_until(T0 + 1.0)
+    assert net.route(1) == (1, 2, 3, 0)
+    for nid in (2, 3):
+        assert relay_at(net, nid).counters["rreq_loiter_link"] == 0
+    assert relay_at(net, 0).counters["rreq_loiter_link"] == 1  # A's own copy: 950 m away
+    radius = steady_radius_m(40.0, RelayParams(), 100.0)
+    for nid, y in ((2, 1150.0), (3, 600.0)):
+        circle = relay_at(net, nid).relay_circle(net.now)
+        assert circle is not None
+        assert circle[0] == pytest.approx((3000.0, y + radius), abs=0.05)  # north: S's side
+        assert circle[1] == pytest.approx(radius, abs=0.05)
+        assert relay_at(net, nid).relay_clockwise(net.now) is False  # east, turning north
+    # B tested the A-B link against the circle A sent in the RREQ it forwarded.
+    forwarded = [
+        d.packet
+        for d in net.delivered
+        if d.sender == 2 and d.receiver == 3 and isinstance(d.packet, Rreq)
+    ]
+    assert forwarded
+    assert forwarded[0].sender_circle == (
+        relay_at(net, 2).relay_circle(net.now)[0],  # type: ignore[index]
+        pytest.approx(radius, abs=0.05),
+    )
 
 
 def test_a_new_source_counts_as_circling_at_the_target_radius() -> None:
@@ -145,15 +239,43 @@ def test_relays_circle_where_they_forwarded_the_rreq_at_the_steady_radius() -> N
     b_then = net.nodes[3].position_at(rreq_time)
     circle = relay_at(net, 3).relay_circle(net.now)
     assert circle is not None
+    # 20 m/s: around where B forwarded the RREQ (the centred circle keeps its links, and a
+    # tangent one, 50 m off, could only lengthen the next).
     assert circle[0] == pytest.approx(b_then)
     assert circle[1] == 50.0  # 20 m/s: the half-cell floor
     (on_b,) = net.records_of("relay_on", node=3)
     assert on_b.time_s > rreq_time  # taken when the RREP passed, not where B was then
     assert on_b.details["point"] == pytest.approx(list(b_then))
+    assert on_b.details["clockwise"] is True
     c = relay_at(net, 4).relay_circle(net.now)
     assert c == (CHAIN[4], 50.0)
     for n in (0, 1, 2):  # the BS, the source, the node off the route
         assert net.routing[n].relay_point(net.now) is None
+    assert not [
+        d for d in net.delivered if isinstance(d.packet, Rreq) and d.packet.sender_circle
+    ]  # no tangent circle to send
+
+
+def test_at_20_mps_a_tangent_circle_keeps_a_link_the_centred_one_cannot() -> None:
+    # B flies east at 20 m/s, 800 m south of S (static source: 100 m) when S's RREQ comes:
+    # centred, 800 + 100 + 82 > 950; on the tangent, on S's side, 750 + 100 + 72 <= 950. C
+    # (static) is 650 m from that centre, 400 m from the BS.
+    t_rreq = T0 + 0.001
+    layout = {1: (3000.0, 2000.0), 2: (3000.0 - 20 * t_rreq, 1200.0), 3: (3000.0, 600.0)}
+    net = RoutingNet("relay", layout, velocities={2: (20.0, 0.0)})
+    net.run_until(T0)
+    net.start_flow(1)
+    net.run_until(T0 + 1.0)
+    assert net.route(1) == (1, 2, 3, 0)
+    assert relay_at(net, 2).relay_circle(net.now) == (pytest.approx((3000.0, 1250.0)), 50.0)
+    assert relay_at(net, 2).relay_clockwise(net.now) is False
+    sent = [
+        d.packet.sender_circle
+        for d in net.delivered
+        if d.sender == 2 and d.receiver == 3 and isinstance(d.packet, Rreq)
+    ]
+    assert sent == [(pytest.approx((3000.0, 1250.0)), 50.0)]
+    assert relay_at(net, 3).relay_circle(net.now) == ((3000.0, 600.0), 50.0)  # static
 
 
 # --- keeping and leaving the role -------------------------------------------------------------
@@ -315,3 +437,39 @@ def test_the_bs_and_the_uavs_take_the_scenario_s_relay_parameters() -> None:
     for node in (bs, uav):
         assert isinstance(node.routing, RelayRouting)
         assert node.routing.relay.link_margin_m == 77.0
+
+
+def test_at_40_mps_a_relay_route_comes_up_and_its_links_stay_in_range() -> None:
+    # The paper's fast setting: 30 UAVs at 40 m/s, target C3. Relays circling their own
+    # position (links of at most 446 m) never got a route here; joining on the tangent, the
+    # route comes up, never breaks, and every link of it stays within R - margin while the
+    # relays circle (measured from the planes' true positions, sampled every second).
+    s = load_scenario(
+        Path(__file__).resolve().parents[2] / "scenarios" / "c3.yaml",
+        [
+            "swarm.uavs=30",
+            "swarm.speed_mps=40",
+            "routing.scheme=relay",
+            "run.duration_s=600",
+            "run.metrics_start_s=0",
+            "run.metrics_end_s=600",
+            "radio.data_rate_mbps=1.0",
+        ],
+    )
+    samples: list[tuple[float, np.ndarray]] = []
+    engine = SwarmEngine(s, 1, observer=lambda e, t: samples.append((t, e.positions.copy())))
+    result = engine.run()
+    ups = [r for r in result.records if r.kind == "route_up"]
+    assert len(ups) == 1
+    assert not [r for r in result.records if r.kind in ("route_break", "relay_off")]
+    route = ups[0].details["route"]
+    assert len(route) >= 3  # through relays
+    links = [
+        float(np.hypot(*(pos[a] - pos[b])))
+        for t, pos in samples
+        if t >= ups[0].time_s
+        for a, b in itertools.pairwise(route)
+    ]
+    assert len(links) > 10 * (len(route) - 1)  # sampled for more than 10 s
+    limit = s.world.radio_range_m - s.routing.relay_link_margin_m
+    assert max(links) <= limit

@@ -458,6 +458,15 @@ class RoutingConfig:
             ge=0,
         ),
     ] = 1.6
+    relay_tangent_lag_s: Annotated[
+        float,
+        Param(
+            "s",
+            "Relay: a new relay circles through its position, tangent to its track; it gets "
+            "r + this much flight from the centre (fw_sim: up to 1.03 s at 15-40 m/s).",
+            ge=0,
+        ),
+    ] = 1.1
     relay_link_margin_m: Annotated[
         float,
         Param(

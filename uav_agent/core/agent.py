@@ -179,14 +179,14 @@ class UavAgent(MeshNode):
             if self.role is not Role.RELAY or self.waypoint != point:
                 self.role = Role.RELAY
                 self.waypoint = point
-                # Relay: the scheme's circle (own position, smallest steady radius).
-                circle = (
-                    self.routing.relay_circle(now)
-                    if isinstance(self.routing, RelayRouting)
-                    else None
-                )
-                radius = p.loiter_radius_m if circle is None else circle[1]
-                self._commands.append(Loiter(point, radius, p.altitude_m))
+                # Relay: the scheme's circle (through its position, smallest steady radius).
+                radius, clockwise = p.loiter_radius_m, True
+                if isinstance(self.routing, RelayRouting):
+                    circle = self.routing.relay_circle(now)
+                    if circle is not None:
+                        radius = circle[1]
+                    clockwise = self.routing.relay_clockwise(now)
+                self._commands.append(Loiter(point, radius, p.altitude_m, clockwise))
             return True
         if self.role is Role.RELAY:
             # Released: back to covering from where it is.

@@ -207,6 +207,7 @@ def agent_params_from_scenario(s: Scenario) -> AgentParams:
             radius_factor=r.relay_radius_factor,
             min_radius_cells=r.relay_min_radius_cells,
             settle_lag_s=r.relay_settle_lag_s,
+            tangent_lag_s=r.relay_tangent_lag_s,
             link_margin_m=r.relay_link_margin_m,
             source_radius_m=s.swarm.loiter_radius_m,
             hold_s=r.relay_hold_s,

@@ -61,6 +61,10 @@ class Reader:
     def raw(self, n: int, field: str) -> bytes:
         return bytes(self._take(n, field))
 
+    def remaining(self) -> int:
+        """Bytes not read yet."""
+        return len(self._buf) - self._pos
+
     def done(self) -> None:
         """Require the body to be fully consumed."""
         if self._pos != len(self._buf):

@@ -1,7 +1,8 @@
 """The Hello message: what every UAV and the BS broadcasts every Hello period.
 
-Wire layout (version 2), after the common 5-byte header (see
-:mod:`uav_agent.mesh.packet_types`); offsets are into the body, all fields big-endian::
+Wire layout (defined in version 2, sent with version byte 3 since the RREQ changed), after
+the common 5-byte header (see :mod:`uav_agent.mesh.packet_types`); offsets are into the body,
+all fields big-endian::
 
     off size field                 encoding
       0    2 node_id               u16

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 MAGIC = 0x50
-WIRE_VERSION = 2
+WIRE_VERSION = 3
 HEADER = struct.Struct(">BBBH")
 HEADER_SIZE = HEADER.size  # 5
 

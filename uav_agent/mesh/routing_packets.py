@@ -15,6 +15,7 @@ message names the packet and the field (``"Rreq.path: truncated ..."``).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -90,7 +91,7 @@ def _put_count(w: Writer, n: int, field: str) -> None:
 class Rreq:
     """Route request, forwarded hop by hop toward the destination (the BS).
 
-    Body (24 + 2 n bytes)::
+    Body (24 + 2 n bytes, + 10 with the relay circle)::
 
         off size field            encoding
           0    2 origin_id        u16, the source (target UAV)
@@ -104,6 +105,13 @@ class Rreq:
          21    2 en_r             u16, 0.01 %, min En over the nodes so far (0..10000)
          23    1 n                u8, ids in path
          24   2n path             u16 each, the nodes traversed, origin first
+    24+2n    4 circle east      i32, cm  } optional (version 3): the circle the sender
+    28+2n    4 circle north     i32, cm  } flies if it becomes a relay (Relay scheme),
+    32+2n    2 circle radius    u16, dm  } radius > 0; absent: no circle announced
+
+    The relay circle is present iff the body is 10 bytes longer than ``24 + 2 n``: the
+    previous hop's circle is then known exactly to the receiver, which tests the link for
+    loitering against it (:mod:`uav_agent.routing.relay`).
 
     Attributes are SI: ``sender_position`` in metres, ``rlt_s`` in seconds,
     ``energy_pct`` in percent.
@@ -118,6 +126,8 @@ class Rreq:
     rlt_s: float
     energy_pct: float
     path: tuple[int, ...]
+    sender_circle: tuple[Vec2, float] | None = None
+    """Relay: the circle (centre, radius in metres) the sender flies if it becomes a relay."""
 
     NAME = "Rreq"
 
@@ -132,6 +142,13 @@ class Rreq:
         _put_decis(w, self.rlt_s, "rlt_r")
         _put_energy(w, self.energy_pct, "en_r")
         _put_ids(w, self.path, "path")
+        if self.sender_circle is not None:
+            centre, radius = self.sender_circle
+            _put_position(w, centre, "sender_circle")
+            dm = fixed_point(radius, 10.0, w.packet, "sender_circle")
+            if dm <= 0:
+                raise WireFormatError(f"{w.packet}.sender_circle: radius {radius} m must be > 0")
+            w.u16(dm, "sender_circle")
         return frame(PacketType.RREQ, w.getvalue())
 
     @classmethod
@@ -148,6 +165,12 @@ class Rreq:
             energy_pct=_get_energy(r, "en_r"),
             path=_get_ids(r, "path"),
         )
+        if r.remaining():
+            centre = _get_position(r, "sender_circle")
+            dm = r.u16("sender_circle")
+            if dm == 0:
+                raise r.error("sender_circle", "radius 0 (a circle's radius is > 0)")
+            packet = dataclasses.replace(packet, sender_circle=(centre, dm / 10.0))
         r.done()
         return packet
 

@@ -20,9 +20,20 @@ node fails, the above process is repeated". Discovery, RERR and rediscovery are 
   the steady radius for its speed. A previous hop missing from the neighbour table cannot
   be vouched for: dropped.
 * **Relays loiter at their own position**, at the smallest radius the plane holds steadily
-  (:func:`steady_radius_m`). The point is the position the node had when it forwarded the
-  RREQ its route was built from, the one the link test used, so the test holds exactly; a
-  node already relaying (another flow) keeps its circle, which its test used.
+  (:func:`steady_radius_m`): around it, or on a circle through it, tangent to their track,
+  on the side nearer the previous hop's centre (:func:`tangent_circle`). On the tangent the
+  plane is on its circle, heading along it, when it is told to loiter, so it gets only
+  ``r + tangent_lag_s v`` from the centre (:func:`tangent_reach_m`); joining a circle
+  centred on itself it flies out to about ``max(r, 2 r_min) + 1.6 v``, which at 40 m/s left
+  links of at most 446 m and no route at all in the paper's 40 m/s settings. The tangent
+  circle's centre is ``r`` off the position, so it is taken where it cannot lengthen a link
+  (30 m/s and up at bank 60), and below that only for a link the centred one cannot keep
+  (:meth:`RelayRouting._own_circles`). The circle is the one the node would fly from where
+  it forwarded the RREQ its route was built from; a tangent one travels in that RREQ
+  (``Rreq.sender_circle``; without it the receiver takes the centred circle at the
+  ``sender_position``), so the next hop tests the link against the circle itself and the
+  test holds exactly. A node already relaying (another flow) keeps its circle, which its
+  test used.
 * **The role lasts until a relay fails.** Route-table events do not end it: a RERR, a
   link-layer break or the entry's lapse drop the entry (AODV) but the node keeps circling,
   so that the source's new discovery finds the same chain still standing. A role ends
@@ -52,6 +63,7 @@ Decisions:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -84,6 +96,10 @@ class RelayParams:
     """A plane told to loiter around the point it is at gets up to ``max(r, 2 r_min)`` plus
     this much flight from it while joining the circle (roll-in and L1 lag; fw_sim: 0.2-1.5 s
     at 15-40 m/s)."""
+    tangent_lag_s: float = 1.1
+    """A plane told to loiter on a circle through its position, tangent to its track, gets
+    up to ``r`` plus this much flight from the centre (roll-in from either bank limit and L1
+    lag; fw_sim: 0.37-1.03 s at 15-40 m/s, bank 45-60 deg)."""
     link_margin_m: float = 50.0
     """A loitering link must be this much shorter than R: a neighbour's announced circle may
     be up to a Hello period old, and the plane's circle is not exact."""
@@ -112,6 +128,43 @@ def loiter_reach_m(radius_m: float, speed_mps: float, relay: RelayParams) -> flo
     join from anywhere inside the circle included, metres."""
     turn = min_turn_radius_m(speed_mps, relay.max_bank_deg)
     return max(radius_m, 2.0 * turn) + relay.settle_lag_s * speed_mps
+
+
+def tangent_reach_m(radius_m: float, speed_mps: float, relay: RelayParams) -> float:
+    """The farthest a plane gets from the centre of a circle through its position, tangent
+    to its track, when it starts to loiter on it, metres."""
+    return radius_m + relay.tangent_lag_s * speed_mps
+
+
+def tangent_circle(
+    position: Vec2, velocity: Vec2, radius_m: float, toward: Vec2
+) -> tuple[Vec2, bool]:
+    """Centre and sense (clockwise?) of the circle of ``radius_m`` through ``position``,
+    tangent to ``velocity``, on the side nearer ``toward`` (clockwise on a tie), rounded
+    to the RREQ's resolution (cm) so that both ends of a link test the same centre."""
+    speed = math.hypot(velocity[0], velocity[1])
+    ue, un = velocity[0] / speed, velocity[1] / speed
+    right = (position[0] + radius_m * un, position[1] - radius_m * ue)
+    left = (position[0] - radius_m * un, position[1] + radius_m * ue)
+    d_right = math.hypot(right[0] - toward[0], right[1] - toward[1])
+    d_left = math.hypot(left[0] - toward[0], left[1] - toward[1])
+    clockwise = d_right <= d_left
+    centre = right if clockwise else left
+    return ((round(centre[0] * 100.0) / 100.0, round(centre[1] * 100.0) / 100.0), clockwise)
+
+
+@dataclass(frozen=True, slots=True)
+class RelayCircle:
+    """The circle a relay flies: centre, radius, sense, and how far the plane gets from
+    the centre (its *reach*: :func:`tangent_reach_m` for a circle joined on its tangent,
+    :func:`loiter_reach_m` for one joined from anywhere inside it)."""
+
+    centre: Vec2
+    radius_m: float
+    clockwise: bool
+    reach_m: float
+    tangent: bool
+    """Joined on its tangent (a new relay's circle): sent in the RREQs it forwards."""
 
 
 def link_survives_loiter(
@@ -146,22 +199,30 @@ class RelayRouting(AodvRouting):
         self.relay = relay if relay is not None else RelayParams()
         self._roles: dict[int, RelayRole] = {}
         """flow -> this node's role for it."""
-        self._circle: tuple[Vec2, float] | None = None
-        """Centre and radius this node circles while it holds any role."""
-        self._rreq_points: dict[tuple[int, int], tuple[Vec2, float]] = {}
-        """(origin, rreq id) -> where this node was when it forwarded that RREQ, and when
-        (insertion order is time order; pruned after ``rreq_cache_s``)."""
+        self._circle: RelayCircle | None = None
+        """The circle this node flies while it holds any role."""
+        self._rreq_circles: dict[tuple[int, int], tuple[RelayCircle, float]] = {}
+        """(origin, rreq id) -> the circle this node would fly from where it forwarded that
+        RREQ, and when (insertion order is time order; pruned after ``rreq_cache_s``)."""
+        self._forwarding: RelayCircle | None = None
+        """The candidate circle of the RREQ copy being handled (set while it is forwarded)."""
         self._next_check = math.inf
 
     # --- what the agent reads ---------------------------------------------------------------
 
     def relay_point(self, now: float) -> Vec2 | None:
         circle = self._circle
-        return None if circle is None else circle[0]
+        return None if circle is None else circle.centre
 
     def relay_circle(self, now: float) -> tuple[Vec2, float] | None:
         """Centre and radius of the circle this node must fly as a relay, or None."""
-        return self._circle
+        circle = self._circle
+        return None if circle is None else (circle.centre, circle.radius_m)
+
+    def relay_clockwise(self, now: float) -> bool:
+        """The sense of that circle (True when there is none)."""
+        circle = self._circle
+        return True if circle is None else circle.clockwise
 
     def relay_flows(self) -> tuple[int, ...]:
         """The flows this node relays now."""
@@ -169,19 +230,40 @@ class RelayRouting(AodvRouting):
 
     # --- the link test ------------------------------------------------------------------------
 
-    def _own_circle(self, own: OwnState) -> tuple[Vec2, float]:
-        """Own centre and reach if this node were (or is) a relay of this route."""
+    def _own_circles(self, own: OwnState, toward: Vec2) -> tuple[RelayCircle, ...]:
+        """The circles this node could fly as a relay of this route, the one to prefer
+        first (the one it flies, if it circles already).
+
+        A new relay either circles its position (no offset, the centred reach) or a circle
+        through it, tangent to its track, on the side nearer ``toward`` (the previous hop's
+        centre: that link gets shorter by up to ``r``, the next one longer by as much, and
+        the reach is the smaller tangent one). When the tangent reach plus that ``r`` is
+        still within the centred reach (30 m/s and up at bank 60), the tangent circle is no
+        worse for any link and is the only choice; below, the centred circle comes first
+        and the tangent one is taken only for a link the centred one cannot keep."""
         speed = math.hypot(*own.velocity)
         if self.node.is_bs:
-            return (self.params.bs_position, 0.0)
+            return (RelayCircle(self.params.bs_position, 0.0, True, 0.0, False),)
         if self._circle is not None:
-            centre, radius = self._circle
-        elif own.loiter_centre is not None and own.loiter_radius_m > 0.0:
-            centre, radius = own.loiter_centre, own.loiter_radius_m
-        else:
-            centre = own.position
-            radius = steady_radius_m(speed, self.relay, self.params.grid.cell_m)
-        return (centre, loiter_reach_m(radius, speed, self.relay))
+            return (self._circle,)
+        if own.loiter_centre is not None and own.loiter_radius_m > 0.0:
+            # Circling already (its target, the BS): joined from anywhere inside.
+            radius = own.loiter_radius_m
+            reach = loiter_reach_m(radius, speed, self.relay)
+            return (RelayCircle(own.loiter_centre, radius, True, reach, False),)
+        radius = round(steady_radius_m(speed, self.relay, self.params.grid.cell_m) * 10.0) / 10.0
+        centred = RelayCircle(
+            own.position, radius, True, loiter_reach_m(radius, speed, self.relay), False
+        )
+        if speed <= 0.0:
+            return (centred,)
+        centre, clockwise = tangent_circle(own.position, own.velocity, radius, toward)
+        tangent = RelayCircle(
+            centre, radius, clockwise, tangent_reach_m(radius, speed, self.relay), True
+        )
+        if tangent.reach_m + radius <= centred.reach_m:
+            return (tangent,)
+        return (centred, tangent)
 
     def _prev_circle(self, now: float, prev_hop: int, p: Rreq) -> tuple[Vec2, float] | None:
         """The previous hop's centre and reach, or None if it is not a live neighbour."""
@@ -190,6 +272,10 @@ class RelayRouting(AodvRouting):
             return None
         hello = rec.hello
         speed = math.hypot(*hello.velocity)
+        if p.sender_circle is not None and prev_hop != p.origin_id:
+            # The circle it flies if it becomes a relay, joined on its tangent.
+            centre, radius = p.sender_circle
+            return (centre, tangent_reach_m(radius, speed, self.relay))
         if hello.loiter_centre is not None and hello.loiter_radius_m > 0.0:
             centre, radius = hello.loiter_centre, hello.loiter_radius_m
         elif prev_hop == p.origin_id:
@@ -207,12 +293,13 @@ class RelayRouting(AodvRouting):
         if theirs is None:
             self.counters["rreq_unknown_prev_hop"] += 1
             return False
-        mine = self._own_circle(own)
         limit = self.params.radio_range_m - self.relay.link_margin_m
-        if not link_survives_loiter(mine[0], mine[1], theirs[0], theirs[1], limit):
-            self.counters["rreq_loiter_link"] += 1
-            return False
-        return True
+        for mine in self._own_circles(own, theirs[0]):
+            if link_survives_loiter(mine.centre, mine.reach_m, theirs[0], theirs[1], limit):
+                self._forwarding = mine
+                return True
+        self.counters["rreq_loiter_link"] += 1
+        return False
 
     def _on_rreq(self, now: float, sender: int | None, p: Rreq) -> None:
         prev_hop = self._rreq_prev_hop(sender, p)
@@ -225,21 +312,34 @@ class RelayRouting(AodvRouting):
                 return
             if not self._loiter_link_ok(now, prev_hop, p, own):
                 return
-            if not self.node.is_bs:
-                self._remember_rreq_point(now, (p.origin_id, p.rreq_id), own.position)
-        super()._on_rreq(now, sender, p)
+        try:
+            super()._on_rreq(now, sender, p)
+        finally:
+            self._forwarding = None
 
-    def _remember_rreq_point(self, now: float, key: tuple[int, int], position: Vec2) -> None:
-        points = self._rreq_points
+    def _extended_rreq(
+        self, now: float, p: Rreq, own: OwnState, arrival_llt_s: float | None
+    ) -> Rreq | None:
+        copy = super()._extended_rreq(now, p, own, arrival_llt_s)
+        circle = self._forwarding
+        if copy is None or circle is None:
+            return copy
+        # The copy forwarded is the one the route's links will have been tested from: its
+        # circle is the one this node flies if the route comes back through it.
+        self._remember_rreq_circle(now, (p.origin_id, p.rreq_id), circle)
+        if not circle.tangent:
+            return copy
+        return dataclasses.replace(copy, sender_circle=(circle.centre, circle.radius_m))
+
+    def _remember_rreq_circle(self, now: float, key: tuple[int, int], circle: RelayCircle) -> None:
+        circles = self._rreq_circles
         horizon = now - self.params.rreq_cache_s
-        while points:
-            oldest = next(iter(points))
-            if points[oldest][1] > horizon:
+        while circles:
+            oldest = next(iter(circles))
+            if circles[oldest][1] > horizon:
                 break
-            del points[oldest]
-        # The first copy that passes the test is the one AODV forwards (later ones are
-        # duplicates): its position is the one the route's links were tested from.
-        points.setdefault(key, (position, now))
+            del circles[oldest]
+        circles.setdefault(key, (circle, now))
 
     # --- taking and keeping the role ------------------------------------------------------------
 
@@ -251,23 +351,26 @@ class RelayRouting(AodvRouting):
         if own is None:
             self.counters["relay_without_telemetry"] += 1
             return
-        if self._circle is None and own.loiter_centre is not None and own.loiter_radius_m > 0:
-            # Already circling for another reason (a target UAV on another flow's route): it
-            # keeps that circle, which its link test used; the agent keeps its own role.
-            self._circle = (own.loiter_centre, own.loiter_radius_m)
-        elif self._circle is None:
-            point = self._rreq_points.get((entry.flow_id, entry.route_id))
-            centre = own.position if point is None else point[0]
-            speed = math.hypot(*own.velocity)
-            self._circle = (centre, steady_radius_m(speed, self.relay, self.params.grid.cell_m))
+        if self._circle is None:
+            # The circle its link test used (a target UAV on another flow's route keeps the
+            # one it circles, which that test used; the agent keeps its own role).
+            remembered = self._rreq_circles.get((entry.flow_id, entry.route_id))
+            self._circle = (
+                remembered[0] if remembered is not None else self._own_circles(own, own.position)[0]
+            )
         role = self._roles.get(entry.flow_id)
         if role is None:
             self._roles[entry.flow_id] = RelayRole(entry.prev_hop, entry.next_hop, now)
-            centre, radius = self._circle
+            c = self._circle
             self._record(
                 now,
                 "relay_on",
-                {"flow": entry.flow_id, "point": [centre[0], centre[1]], "radius": radius},
+                {
+                    "flow": entry.flow_id,
+                    "point": [c.centre[0], c.centre[1]],
+                    "radius": c.radius_m,
+                    "clockwise": c.clockwise,
+                },
             )
         else:  # a new route of the flow through this node: same role, maybe new neighbours
             role.prev_hop, role.next_hop, role.last_traffic_s = entry.prev_hop, entry.next_hop, now
@@ -325,7 +428,7 @@ class RelayRouting(AodvRouting):
     def _release(self, now: float, flow_id: int, reason: str) -> None:
         del self._roles[flow_id]
         assert self._circle is not None  # held while any role is
-        centre = self._circle[0]
+        centre = self._circle.centre
         self._record(
             now, "relay_off", {"flow": flow_id, "point": [centre[0], centre[1]], "reason": reason}
         )
