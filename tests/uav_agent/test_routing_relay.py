@@ -267,14 +267,17 @@ def test_at_20_mps_a_tangent_circle_keeps_a_link_the_centred_one_cannot() -> Non
     net.start_flow(1)
     net.run_until(T0 + 1.0)
     assert net.route(1) == (1, 2, 3, 0)
-    assert relay_at(net, 2).relay_circle(net.now) == (pytest.approx((3000.0, 1250.0)), 50.0)
+    circle = relay_at(net, 2).relay_circle(net.now)
+    assert circle is not None
+    assert circle[0] == pytest.approx((3000.0, 1250.0))
+    assert circle[1] == 50.0
     assert relay_at(net, 2).relay_clockwise(net.now) is False
     sent = [
         d.packet.sender_circle
         for d in net.delivered
         if d.sender == 2 and d.receiver == 3 and isinstance(d.packet, Rreq)
     ]
-    assert sent == [(pytest.approx((3000.0, 1250.0)), 50.0)]
+    assert sent == [circle]  # B's copy carried the circle C tested the link against
     assert relay_at(net, 3).relay_circle(net.now) == ((3000.0, 600.0), 50.0)  # static
 
 
