@@ -14,7 +14,7 @@ from fw_sim.model.fleet import Fleet
 from fw_sim.model.params import AirframeParams
 from gcs.engine import SwarmEngine
 from tests.uav_agent.routing_net import RoutingNet
-from uav_agent.config import load_scenario
+from uav_agent.config import Scenario, load_scenario
 from uav_agent.mesh.routing_packets import Rreq
 from uav_agent.routing.relay import (
     RelayParams,
@@ -393,25 +393,34 @@ def test_a_relay_low_on_energy_leaves_and_the_source_routes_around_it() -> None:
 # --- the whole stack (engine: agent cores, fw_sim planes, the TDMA channel) ----------------
 
 
+def relay_scenario(file: str, duration_s: float, *overrides: str) -> Scenario:
+    """A scenario file run with Relay at 1 Mbit/s, measured over the whole run."""
+    return load_scenario(
+        Path(__file__).resolve().parents[2] / "scenarios" / file,
+        [
+            f"run.duration_s={duration_s}",
+            "run.metrics_start_s=0",
+            f"run.metrics_end_s={duration_s}",
+            "routing.scheme=relay",
+            "radio.data_rate_mbps=1.0",
+            *overrides,
+        ],
+    )
+
+
 def test_a_relay_route_without_failures_never_breaks_over_1000_s() -> None:
     # 10 UAVs fly BS-CAP; the one that finds the target (1.4 km north of the BS, found at
     # 434 s with seed 4) sets up a route whose two relays circle their points for the rest
     # of the run: one route, no break, no relay released.
-    s = load_scenario(
-        Path(__file__).resolve().parents[2] / "scenarios" / "defaults.yaml",
-        [
-            "swarm.uavs=10",
-            "run.duration_s=1000",
-            "run.metrics_start_s=0",
-            "run.metrics_end_s=1000",
-            "targets.set=null",
-            "targets.positions_m=[[3000, 1600]]",
-            "routing.scheme=relay",
-            "radio.data_rate_mbps=1.0",
-            # The published BS-connectivity rule: the route, not the search, is under test,
-            # and the distributed rule's tuning must not move the layout.
-            "mobility.connectivity=oracle",
-        ],
+    s = relay_scenario(
+        "defaults.yaml",
+        1000.0,
+        "swarm.uavs=10",
+        "targets.set=null",
+        "targets.positions_m=[[3000, 1600]]",
+        # The published BS-connectivity rule: the route, not the search, is under test, and
+        # the distributed rule's tuning must not move the layout.
+        "mobility.connectivity=oracle",
     )
     result = SwarmEngine(s, 4).run()
     kinds = [r.kind for r in result.records]
@@ -447,18 +456,7 @@ def test_at_40_mps_a_relay_route_comes_up_and_its_links_stay_in_range() -> None:
     # position (links of at most 446 m) never got a route here; joining on the tangent, the
     # route comes up, never breaks, and every link of it stays within R - margin while the
     # relays circle (measured from the planes' true positions, sampled every second).
-    s = load_scenario(
-        Path(__file__).resolve().parents[2] / "scenarios" / "c3.yaml",
-        [
-            "swarm.uavs=30",
-            "swarm.speed_mps=40",
-            "routing.scheme=relay",
-            "run.duration_s=600",
-            "run.metrics_start_s=0",
-            "run.metrics_end_s=600",
-            "radio.data_rate_mbps=1.0",
-        ],
-    )
+    s = relay_scenario("c3.yaml", 600.0, "swarm.uavs=30", "swarm.speed_mps=40")
     samples: list[tuple[float, np.ndarray]] = []
     engine = SwarmEngine(s, 1, observer=lambda e, t: samples.append((t, e.positions.copy())))
     result = engine.run()
