@@ -100,12 +100,20 @@ def _refuse(message: str) -> int:
     return 2
 
 
-def _check_out(out: Path) -> str:
-    """What is wrong with ``--out`` (``""`` if nothing); creates it."""
+def _foreign_out(out: Path) -> str:
+    """Why ``--out`` is not a folder a sweep may write into (``""`` if it is)."""
     from gcs.sweep.table import MANIFEST_JSON
 
     if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST_JSON).is_file():
         return f"--out: {out}: not empty and not a sweep's folder (no {MANIFEST_JSON})"
+    return ""
+
+
+def _check_out(out: Path) -> str:
+    """What is wrong with ``--out`` (``""`` if nothing); creates it."""
+    foreign = _foreign_out(out)
+    if foreign:
+        return foreign
     try:
         prepare_out_dir(out)
     except OutDirError as exc:
@@ -146,6 +154,10 @@ def sweep_command(args: argparse.Namespace) -> int:
     except SweepError as exc:
         return _refuse(str(exc))
     if args.dry_run:
+        # The run's verdict on --out, without creating anything.
+        problem = _foreign_out(args.out)
+        if problem:
+            return _refuse(problem)
         done = done_keys(args.out, plan) if args.out.is_dir() else set()
         studies: dict[str, int] = {}
         for p in plan.points:

@@ -267,6 +267,12 @@ def test_gcs_sweep_refuses_bad_input_with_exit_2_before_anything_runs(tmp_path: 
     cases = [
         ([str(bad), "--out", str(tmp_path / "o1")], "schemes[0]: expected one of"),
         ([str(good), "--out", str(tmp_path / "busy")], "not empty and not a sweep's folder"),
+        # --dry-run gives the run's verdict on --out (it told of tasks "done" in a folder
+        # the run then refused).
+        (
+            [str(good), "--out", str(tmp_path / "busy"), "--dry-run"],
+            "not empty and not a sweep's folder",
+        ),
         ([str(good), "--out", str(tmp_path / "o2"), "--workers", "0"], "--workers: expected"),
         ([str(good), "--out", str(tmp_path / "o3"), "--scheduler", "localhost"], "--scheduler"),
     ]
