@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -210,6 +211,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         # was measured yet, or it is all written; no traceback either way.
         print("gcs: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # Its reader went away (`gcs sweep ... --dry-run | head`): what it wanted is out.
+        # Point stdout at nothing so that the interpreter's final flush does not raise too.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, as a shell reports a command killed by it
 
 
 def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:

@@ -37,6 +37,25 @@ def test_a_bad_override_is_refused_in_one_line_before_anything_runs(tmp_path: Pa
     assert not (tmp_path / "r").exists()
 
 
+def test_a_reader_that_stops_early_gets_no_traceback(tmp_path: Path) -> None:
+    # `gcs sweep sweeps/paper.yaml --dry-run | head -1`: 16,800 lines into a pipe whose
+    # reader has gone after the first one.
+    sweep = Path(__file__).resolve().parents[2] / "sweeps" / "paper.yaml"
+    proc = subprocess.Popen(
+        [*GCS, "sweep", str(sweep), "--out", str(tmp_path / "p"), "--dry-run"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    assert proc.stdout.readline().startswith("sweep paper")
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == 141
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert not (tmp_path / "p").exists()
+
+
 def test_simulate_writes_a_results_folder(tmp_path: Path) -> None:
     out = run(
         "simulate",
