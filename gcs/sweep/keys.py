@@ -10,10 +10,13 @@ engine are never mixed into a newer sweep's table.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
+import tomllib
 from collections.abc import Iterable, Mapping
 from importlib import metadata
+from pathlib import Path
 from typing import Any
 
 __all__ = [
@@ -23,6 +26,7 @@ __all__ = [
     "project_version",
     "seed_keys",
     "task_key",
+    "version_in_pyproject",
 ]
 
 DIST_NAME = "pipe-swarm-sitl"
@@ -33,12 +37,40 @@ KEY_HEX_DIGITS = 16
 _UNKNOWN_VERSION = "0+unknown"
 
 
+_CHECKOUT_PYPROJECT = Path(__file__).resolve().parents[2] / "pyproject.toml"
+"""Where this module's checkout keeps its pyproject.toml, when it runs from one."""
+
+
+@functools.cache
 def project_version() -> str:
-    """The installed project's version (``0+unknown`` when it is not installed)."""
+    """The project's version: the checkout's ``pyproject.toml`` when this module runs from a
+    source checkout, else the installed distribution's (``0+unknown`` when neither says).
+
+    The checkout first because an editable install's metadata keeps the version it was
+    installed with: after a version bump it would key new results with the old version, and
+    a sweep would take the old engine's results for done.
+    """
+    checkout = version_in_pyproject(_CHECKOUT_PYPROJECT)
+    if checkout is not None:
+        return checkout
     try:
         return metadata.version(DIST_NAME)
     except metadata.PackageNotFoundError:
         return _UNKNOWN_VERSION
+
+
+def version_in_pyproject(path: Path) -> str | None:
+    """``[project] version`` of the pyproject.toml at ``path`` if it is this project's, else
+    None (no file, unreadable, another project, or no static version)."""
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    project = data.get("project")
+    if not isinstance(project, dict) or project.get("name") != DIST_NAME:
+        return None
+    version = project.get("version")
+    return version if isinstance(version, str) and version else None
 
 
 def canonical_json(data: Any) -> str:

@@ -10,7 +10,13 @@ from pathlib import Path
 import pytest
 import yaml
 
-from gcs.sweep.keys import canonical_json, project_version, seed_keys, task_key
+from gcs.sweep.keys import (
+    canonical_json,
+    project_version,
+    seed_keys,
+    task_key,
+    version_in_pyproject,
+)
 from gcs.sweep.spec import SweepError, load_sweep
 from uav_agent.config import load_scenario, scenario_to_dict
 
@@ -250,6 +256,28 @@ def test_the_shipped_sweeps_load_and_expand() -> None:
     assert [p.rate_mbps for p in routing.points[:20]] == [2.0] * 20
     assert {p.targets for p in routing.points} == {"C1", "C4"}
     assert {p.scenario.swarm.uavs for p in routing.points} == {30, 50}
+
+
+def test_the_version_keying_results_is_the_checkout_s_not_a_stale_install_s(
+    tmp_path: Path,
+) -> None:
+    # An editable install's metadata keeps the version it was installed with; the keys must
+    # follow pyproject.toml as soon as it is bumped, or a sweep reuses the old engine's runs.
+    import tomllib
+
+    pyproject = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
+    assert project_version() == pyproject["project"]["version"]
+    mine = tmp_path / "mine.toml"
+    mine.write_text('[project]\nname = "pipe-swarm-sitl"\nversion = "9.8.7"\n')
+    assert version_in_pyproject(mine) == "9.8.7"
+    other = tmp_path / "other.toml"
+    other.write_text('[project]\nname = "someone-else"\nversion = "1.0"\n')
+    dynamic = tmp_path / "dynamic.toml"
+    dynamic.write_text('[project]\nname = "pipe-swarm-sitl"\ndynamic = ["version"]\n')
+    broken = tmp_path / "broken.toml"
+    broken.write_bytes(b"[project\n\xff")
+    for path in (other, dynamic, broken, tmp_path / "missing.toml"):
+        assert version_in_pyproject(path) is None, path.name
 
 
 def test_every_shipped_sweep_loads() -> None:
