@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -38,21 +39,24 @@ def test_a_bad_override_is_refused_in_one_line_before_anything_runs(tmp_path: Pa
 
 
 def test_a_reader_that_stops_early_gets_no_traceback(tmp_path: Path) -> None:
-    # `gcs sweep sweeps/paper.yaml --dry-run | head -1`: 16,800 lines into a pipe whose
-    # reader has gone after the first one.
+    # `gcs sweep sweeps/paper.yaml --dry-run | head -1`, with the reader gone before the
+    # first write (so that no pipe buffer can take the whole output first).
     sweep = Path(__file__).resolve().parents[2] / "sweeps" / "paper.yaml"
-    proc = subprocess.Popen(
-        [*GCS, "sweep", str(sweep), "--out", str(tmp_path / "p"), "--dry-run"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    assert proc.stdout is not None and proc.stderr is not None
-    assert proc.stdout.readline().startswith("sweep paper")
-    proc.stdout.close()
-    err = proc.stderr.read()
-    assert proc.wait(timeout=120) == 141
-    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        proc = subprocess.run(
+            [*GCS, "sweep", str(sweep), "--out", str(tmp_path / "p"), "--dry-run"],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+    finally:
+        os.close(write_end)
+    assert proc.returncode == 141, proc.stderr
+    assert "Traceback" not in proc.stderr and "BrokenPipeError" not in proc.stderr, proc.stderr
     assert not (tmp_path / "p").exists()
 
 
