@@ -303,6 +303,7 @@ def write_run(
         "sim_time_s": {str(r.seed): r.sim_time_s for r in results},
         "failures": {str(r.seed): {str(k): v for k, v in r.failures.items()} for r in results},
         "counters": {str(r.seed): r.counters for r in results},
+        "routing_counters": {str(r.seed): r.routing_counters for r in results},
         **(more or {}),
     }
     write_results(

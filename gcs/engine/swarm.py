@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -93,6 +94,9 @@ class EngineResult:
     """The replay file's bytes when the run was recorded (``gcs.live.replay``)."""
     echo_limit_first_s: float = math.nan
     """When control frames first hit the round limit (``counters["echo_limit_hits"]``)."""
+    routing_counters: dict[str, int] = field(default_factory=dict)
+    """The routing schemes' counters summed over the nodes (why RREQ copies were refused,
+    stale RREPs, ...); kept apart from ``counters``, which the result fingerprints hash."""
 
 
 class SwarmEngine:
@@ -267,11 +271,13 @@ class SwarmEngine:
             "echo_limit_hits": self.echo_limit_hits,
         }
         ledger = PacketLedger(self.window)
+        routing_counters: Counter[str] = Counter()
         for node in self.nodes:
             for key, value in node.counters.items():
                 counters[key] = counters.get(key, 0) + value
             for key, value in node.radio.counters.items():
                 counters[key] = counters.get(key, 0) + value
+            routing_counters.update(node.routing.counters)
             ledger.merge(node.radio.ledger)
             # What is still queued is neither delivered nor lost yet; counted in the merged
             # copy only, so that the run can resume.
@@ -300,6 +306,7 @@ class SwarmEngine:
             self.snapshot,
             ledger,
             echo_limit_first_s=self.echo_limit_first_s,
+            routing_counters=dict(sorted(routing_counters.items())),
         )
 
     def _apply_script(self, t: float) -> None:

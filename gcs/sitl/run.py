@@ -44,6 +44,7 @@ import socket
 import sys
 import tempfile
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -195,6 +196,17 @@ class SitlRun:
             self.counters = dict(runner.counters)
             self.reasons = tuple(runner.reasons)
             self.auth_rejected = auth_rejected(self.counters)
+
+
+def _tally(raw: object) -> Counter[str]:
+    """A report's ``routing_counters``: name -> non-negative count; anything else in it is
+    left out (it crossed a socket, and it is diagnostics, not a metric)."""
+    out: Counter[str] = Counter()
+    if isinstance(raw, dict):
+        for key, value in raw.items():
+            if isinstance(key, str) and type(value) is int and value >= 0:
+                out[key] = value
+    return out
 
 
 def _free_port() -> int:
@@ -866,6 +878,7 @@ class _Runner:
         control: dict[str, int] = {}
         counters: dict[str, int] = dict(self.counters)
         counters["phases"] = self.seq
+        routing_counters: Counter[str] = Counter()
         bs_final = self.bs_driver.final_report(self.t)
         for final in [bs_final, *(u.report for u in self.uavs.values() if u.report)]:
             assert final is not None
@@ -874,6 +887,7 @@ class _Runner:
                 control[key] = control.get(key, 0) + int(v)
             for key, v in final.get("counters", {}).items():
                 counters[key] = counters.get(key, 0) + int(v)
+            routing_counters.update(_tally(final.get("routing_counters")))
         if self.sync is not None:
             for key, v in self.sync.counters.items():
                 counters[f"sync_{key}"] = counters.get(f"sync_{key}", 0) + v
@@ -913,6 +927,7 @@ class _Runner:
             routing.flows,
             self._snapshot(),
             ledger,
+            routing_counters=dict(sorted(routing_counters.items())),
         )
         if self.uavs:
             more = {

@@ -91,6 +91,11 @@ def test_five_uavs_find_a_target_route_data_to_the_bs_and_leave_no_orphan(tmp_pa
     counters = metrics["extra"]["counters"]["1"]
     assert counters["bursts_in"] > 0 and counters["acks_in"] > 0
     assert metrics["extra"]["sitl"]["reports_missing"] == []
+    # The agents' routing counters, summed from their final reports (the RREQ flood's
+    # echoes and duplicates at least).
+    routing = metrics["extra"]["routing_counters"]["1"]
+    assert routing == result.routing_counters
+    assert any(k.startswith("rreq_") and v > 0 for k, v in routing.items()), routing
     # The route map, from the agents' own parts at the window's middle.
     assert (out / "route_map.png").stat().st_size > 10_000
     # One telemetry log per UAV, readable by pymavlink.
@@ -288,3 +293,12 @@ def test_a_paced_run_gives_the_lockstep_run_s_results(tmp_path: Path) -> None:
     assert _metrics(outs[1])["extra"]["sitl"]["mode"] == "paced x40.0"
     assert _metrics(outs[0])["summary"] == _metrics(outs[1])["summary"]
     assert (outs[0] / "events.jsonl").read_text() == (outs[1] / "events.jsonl").read_text()
+
+
+def test_a_report_s_routing_counters_keep_only_counts() -> None:
+    from gcs.sitl.run import _tally
+
+    raw = {"rreq_echo": 3, "x": -1, "y": 1.5, "z": True, "w": "7", 4: 4, "rreq_duplicate": 0}
+    assert _tally(raw) == {"rreq_echo": 3, "rreq_duplicate": 0}
+    assert _tally(["not", "a", "dict"]) == {}
+    assert _tally(None) == {}

@@ -474,3 +474,5 @@ def test_at_40_mps_a_relay_route_comes_up_and_its_links_stay_in_range() -> None:
     assert len(links) > 10 * (len(route) - 1)  # sampled for more than 10 s
     limit = s.world.radio_range_m - s.routing.relay_link_margin_m
     assert max(links) <= limit
+    # The copies the loiter test refused are in the run's routing counters.
+    assert result.routing_counters["rreq_loiter_link"] > 0

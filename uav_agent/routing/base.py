@@ -42,6 +42,7 @@ candidate was admissible); ``mask_*`` orientation is ``east_west`` or ``north_so
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -180,6 +181,9 @@ class RoutingScheme(ABC):
         self.node = node
         self.params = params
         self.rng = rng
+        self.counters: Counter[str] = Counter()
+        """Dropped, stale and otherwise unremarkable inputs, by kind (summed over the nodes
+        into a run's ``extra.routing_counters``: docs/results.md)."""
 
     # --- inputs -----------------------------------------------------------------------------
 

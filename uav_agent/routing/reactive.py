@@ -123,8 +123,6 @@ class ReactiveRouting(RoutingScheme):
         self.table = RouteTable(params.route_timeout_s)
         self.rreq_cache = RreqCache(params.rreq_cache_s)
         self.sources: dict[int, SourceFlow] = {}
-        self.counters: Counter[str] = Counter()
-        """Dropped, stale and otherwise unremarkable inputs, by kind (for tests and logs)."""
         self.ignored_events: Counter[tuple[FlowState, FlowEvent]] = Counter()
         """(state, event) pairs the table has no entry for, summed over flows."""
         self._frames: list[Frame] = []

@@ -241,5 +241,6 @@ class NodeDriver:
         return {
             "ledger": ledger.to_dict(),
             "counters": dict(sorted(counters.items())),
+            "routing_counters": dict(sorted(self.node.routing.counters.items())),
             "control_bytes": dict(sorted(self.control_bytes.items())),
         }
