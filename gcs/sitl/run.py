@@ -199,8 +199,8 @@ class SitlRun:
 
 
 def _tally(raw: object) -> Counter[str]:
-    """A report's ``routing_counters``: name -> non-negative count; anything else in it is
-    left out (it crossed a socket, and it is diagnostics, not a metric)."""
+    """A final report's counts (``counters``, ``routing_counters``, ``control_bytes``):
+    name -> non-negative integer; anything else in it is left out (it crossed a socket)."""
     out: Counter[str] = Counter()
     if isinstance(raw, dict):
         for key, value in raw.items():
@@ -875,18 +875,16 @@ class _Runner:
             names = ", ".join(f"uav{k:03d}" for k in unexplained)
             self._incident("reports_missing", f"no final report from {names}")
         ledger = PacketLedger(self.window)
-        control: dict[str, int] = {}
-        counters: dict[str, int] = dict(self.counters)
+        control: Counter[str] = Counter()
+        counters: Counter[str] = Counter(self.counters)
         counters["phases"] = self.seq
         routing_counters: Counter[str] = Counter()
         bs_final = self.bs_driver.final_report(self.t)
         for final in [bs_final, *(u.report for u in self.uavs.values() if u.report)]:
             assert final is not None
             ledger.merge(PacketLedger.from_dict(final["ledger"]))
-            for key, v in final.get("control_bytes", {}).items():
-                control[key] = control.get(key, 0) + int(v)
-            for key, v in final.get("counters", {}).items():
-                counters[key] = counters.get(key, 0) + int(v)
+            control.update(_tally(final.get("control_bytes")))
+            counters.update(_tally(final.get("counters")))
             routing_counters.update(_tally(final.get("routing_counters")))
         if self.sync is not None:
             for key, v in self.sync.counters.items():
@@ -899,7 +897,7 @@ class _Runner:
         if self.monitor is not None:
             for key, v in self.monitor.counters.items():
                 counters[f"monitor_{key}"] = counters.get(f"monitor_{key}", 0) + v
-        self.counters = counters
+        self.counters = dict(counters)
         rejected = auth_rejected(counters)
         if rejected:
             self._incident("auth_rejected", f"{rejected} frame(s) failed authentication")

@@ -49,6 +49,15 @@ def relay_at(net: RoutingNet, nid: int) -> RelayRouting:
     return r
 
 
+def circles_sent(net: RoutingNet, sender: int, receiver: int) -> list[object]:
+    """The relay circles of the RREQ copies ``sender`` delivered to ``receiver``."""
+    return [
+        d.packet.sender_circle
+        for d in net.delivered
+        if d.sender == sender and d.receiver == receiver and isinstance(d.packet, Rreq)
+    ]
+
+
 def chain(**positions: tuple[float, float]) -> RoutingNet:
     layout = dict(CHAIN)
     for key, pos in positions.items():
@@ -197,16 +206,10 @@ def test_at_40_mps_relays_joining_on_their_tangent_keep_links_a_centred_circle_c
         assert circle[1] == pytest.approx(radius, abs=0.05)
         assert relay_at(net, nid).relay_clockwise(net.now) is False  # east, turning north
     # B tested the A-B link against the circle A sent in the RREQ it forwarded.
-    forwarded = [
-        d.packet
-        for d in net.delivered
-        if d.sender == 2 and d.receiver == 3 and isinstance(d.packet, Rreq)
-    ]
-    assert forwarded
-    assert forwarded[0].sender_circle == (
-        relay_at(net, 2).relay_circle(net.now)[0],  # type: ignore[index]
-        pytest.approx(radius, abs=0.05),
-    )
+    sent = circles_sent(net, 2, 3)
+    a_circle = relay_at(net, 2).relay_circle(net.now)
+    assert sent and a_circle is not None
+    assert sent[0] == (a_circle[0], pytest.approx(radius, abs=0.05))
 
 
 def test_a_new_source_counts_as_circling_at_the_target_radius() -> None:
@@ -272,12 +275,8 @@ def test_at_20_mps_a_tangent_circle_keeps_a_link_the_centred_one_cannot() -> Non
     assert circle[0] == pytest.approx((3000.0, 1250.0))
     assert circle[1] == 50.0
     assert relay_at(net, 2).relay_clockwise(net.now) is False
-    sent = [
-        d.packet.sender_circle
-        for d in net.delivered
-        if d.sender == 2 and d.receiver == 3 and isinstance(d.packet, Rreq)
-    ]
-    assert sent == [circle]  # B's copy carried the circle C tested the link against
+    # B's copy carried the circle C tested the link against.
+    assert circles_sent(net, 2, 3) == [circle]
     assert relay_at(net, 3).relay_circle(net.now) == ((3000.0, 600.0), 50.0)  # static
 
 

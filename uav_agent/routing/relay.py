@@ -288,18 +288,21 @@ class RelayRouting(AodvRouting):
             radius = steady_radius_m(speed, self.relay, self.params.grid.cell_m)
         return (centre, loiter_reach_m(radius, speed, self.relay))
 
-    def _loiter_link_ok(self, now: float, prev_hop: int, p: Rreq, own: OwnState) -> bool:
+    def _loiter_link_circle(
+        self, now: float, prev_hop: int, p: Rreq, own: OwnState
+    ) -> RelayCircle | None:
+        """The circle this node would fly for which the link the copy came on survives
+        loitering, or None (the copy is dropped)."""
         theirs = self._prev_circle(now, prev_hop, p)
         if theirs is None:
             self.counters["rreq_unknown_prev_hop"] += 1
-            return False
+            return None
         limit = self.params.radio_range_m - self.relay.link_margin_m
         for mine in self._own_circles(own, theirs[0]):
             if link_survives_loiter(mine.centre, mine.reach_m, theirs[0], theirs[1], limit):
-                self._forwarding = mine
-                return True
+                return mine
         self.counters["rreq_loiter_link"] += 1
-        return False
+        return None
 
     def _on_rreq(self, now: float, sender: int | None, p: Rreq) -> None:
         prev_hop = self._rreq_prev_hop(sender, p)
@@ -310,8 +313,11 @@ class RelayRouting(AodvRouting):
             if not self.node.is_bs and own.energy_pct <= self.params.cost.en_th_pct:
                 self.counters["rreq_low_energy"] += 1
                 return
-            if not self._loiter_link_ok(now, prev_hop, p, own):
+            circle = self._loiter_link_circle(now, prev_hop, p, own)
+            if circle is None:
                 return
+            # Read back by _extended_rreq if AODV forwards this copy.
+            self._forwarding = circle
         try:
             super()._on_rreq(now, sender, p)
         finally:
