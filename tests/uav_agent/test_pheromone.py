@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from uav_agent.core.frames import merge_heard
 from uav_agent.mesh.hello import Hello
+from uav_agent.mesh.pheromone_map import PheromoneMapShare, WidePheromoneMapShare
 from uav_agent.mobility.grid import Grid
 from uav_agent.mobility.mask import (
     MaskOrientation,
@@ -21,7 +22,14 @@ from uav_agent.mobility.mask import (
     mask_rectangle,
     orientation_for_route,
 )
-from uav_agent.mobility.pheromone import PheromoneMap, dequantise, dequantised_patch, quantise
+from uav_agent.mobility.pheromone import (
+    PheromoneMap,
+    dequantise,
+    dequantise_bits,
+    dequantised_patch,
+    quantise,
+    quantise_bits,
+)
 
 # --- grid -------------------------------------------------------------------------------
 
@@ -753,3 +761,34 @@ def test_merge_heard_merges_the_hello_patch_as_merge_patch_does() -> None:
         merge_heard(heard, hello, False, Counter())
         direct.merge_patch(centre, hello.patch_array())
     assert_bitwise_equal(heard.values, direct.values)
+
+
+def test_merge_heard_merges_whole_maps_as_merge_map_does_for_every_receiver() -> None:
+    # The dequantised values are kept per packet for its next receivers: each share, however
+    # many maps take it, in whatever order, must merge its own values.
+    rng = np.random.default_rng(16)
+    shares: list[PheromoneMapShare | WidePheromoneMapShare] = []
+    for k in range(12):  # more shares than are kept, so that some are worked out again
+        values = random_values(rng, 60, 60)
+        if k % 3 == 0:
+            shares.append(PheromoneMapShare(k, 1.0, quantise(values)))
+        else:
+            bits = 8 if k % 3 == 1 else 16
+            shares.append(WidePheromoneMapShare(k, 1.0, bits, quantise_bits(values, bits)))
+    start = [random_values(rng, 60, 60) for _ in range(3)]
+    heard = [PheromoneMap(Grid(), values=v) for v in start]
+    direct = [PheromoneMap(Grid(), values=v) for v in start]
+    order = [int(i) for i in rng.integers(0, len(shares), 60)]
+    for i in order:
+        share = shares[i]
+        for m_heard, m_direct in zip(heard, direct, strict=True):
+            merge_heard(m_heard, share, True, Counter())
+            if isinstance(share, WidePheromoneMapShare):
+                m_direct.merge_map(dequantise_bits(share.codes, share.bits))
+            else:
+                m_direct.merge_map(dequantise(share.codes))
+            # After each merge: the maxima hide a wrong share's values by the end.
+            assert_bitwise_equal(m_heard.values, m_direct.values)
+    counters: Counter[str] = Counter()
+    merge_heard(heard[0], shares[0], False, counters)
+    assert counters["maps_ignored"] == 1

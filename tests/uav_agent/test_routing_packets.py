@@ -204,6 +204,16 @@ def test_energy_above_100_percent_is_refused() -> None:
         Rreq(1, 0, 0, 0, (0.0, 0.0), 0, 0.0, 100.01, ()).encode()
 
 
+def test_notify_node_energy_above_100_percent_is_refused() -> None:
+    packet = NotifySource(0, 1, 0.0, (1,), (PipeNode(4, 50.0, 2), PipeNode(5, 60.0, 1)), ())
+    body = bytearray(packet.encode()[5:])
+    second_energy = 8 + 1 + 2 + 1 + 5 + 2  # fixed part, route, count, first node, id
+    assert body[second_energy : second_energy + 2] == (6000).to_bytes(2, "big")
+    body[second_energy : second_energy + 2] = (10001).to_bytes(2, "big")
+    with pytest.raises(WireFormatError, match=r"^NotifySource\.nodes: 10001 exceeds"):
+        NotifySource.decode(frame(PacketType.NOTIFY_SOURCE, bytes(body)))
+
+
 def test_wrong_type_is_refused() -> None:
     with pytest.raises(WireFormatError, match=r"^RREP: header type is RREQ"):
         Rrep.decode(RREQ.encode())
@@ -228,6 +238,27 @@ def test_wrong_type_is_refused() -> None:
         (Rerr(1, (Unreachable(70000, 0),)), r"^Rerr\.unreachable: 70000 out of"),
         (NotifySource(0, 1, -0.001, (), (), ()), r"^NotifySource\.send_time: -1 out of"),
         (NotifySource(0, 1, 0.0, (), (PipeNode(1, 50.0, 256),), ()), r"^NotifySource\.nodes"),
+        # The lists are packed at once; a bad value is still named as one-by-one writing did.
+        (
+            NotifySource(0, 1, 0.0, (), (PipeNode(1, 50.0, 2), PipeNode(70000, 1.0, 0)), ()),
+            r"^NotifySource\.nodes: 70000 out of range 0\.\.65535$",
+        ),
+        (
+            NotifySource(0, 1, 0.0, (), (PipeNode(1, 100.5, 2),), ()),
+            r"^NotifySource\.nodes: 100\.5 % out of range 0\.\.100$",
+        ),
+        (
+            NotifySource(0, 1, 0.0, (), (), (PipeLink(1, 2, 3.0), PipeLink(1, 2, 6553.6))),
+            r"^NotifySource\.links: 65536 out of range 0\.\.65535$",
+        ),
+        (
+            NotifySource(0, 1, 0.0, (), (), (PipeLink(1, -2, 3.0),)),
+            r"^NotifySource\.links: -2 out of range 0\.\.65535$",
+        ),
+        (
+            NotifySource(0, 1, 0.0, (1, 2.5), (), ()),  # type: ignore[arg-type]
+            r"^NotifySource\.route: 2\.5 is not an integer$",
+        ),
         (DataHeader(0, 0, 0, 0, 0.0, 0.0, bytes(65516)), r"^Header\.body_length"),
         (LinkAck(-1, 0), r"^LinkAck\.acker_id: -1 out of"),
         (RouteSetup(70000, 0, 0, ()), r"^RouteSetup\.flow_id: 70000 out of"),

@@ -23,12 +23,14 @@ from uav_agent.mesh.packet_types import (
 from uav_agent.mesh.pheromone_map import PheromoneMapShare, WidePheromoneMapShare
 from uav_agent.mesh.routing_packets import CONTROL_DECODERS, ControlPacket
 from uav_agent.mobility.pheromone import (
+    FloatGrid,
     PheromoneMap,
     dequantise,
     dequantise_bits,
     dequantised_patch,
     quantise,
     quantise_bits,
+    unit_map,
 )
 
 log = logging.getLogger(__name__)
@@ -56,6 +58,27 @@ def _decode_control(data: bytes, kind: PacketType) -> ControlPacket:
 
 MapShare = PheromoneMapShare | WidePheromoneMapShare
 MeshPacket = Hello | MapShare | ControlPacket
+
+_MAP_VALUES_KEPT = 8
+_map_values_memo: list[tuple[MapShare, FloatGrid]] = []
+"""The values of the last few map shares merged, by packet identity: a decoded share is one
+object for all its receivers (memoised decoding above), and the receivers of one broadcast
+merge it one after the other."""
+
+
+def _map_values(packet: MapShare) -> FloatGrid:
+    """A map share's values, dequantised and clipped to [0, 1] once per packet (read-only)."""
+    for held, values in _map_values_memo:
+        if held is packet:
+            return values
+    if isinstance(packet, WidePheromoneMapShare):
+        values = unit_map(dequantise_bits(packet.codes, packet.bits))
+    else:
+        values = unit_map(dequantise(packet.codes))
+    # Holding the packet keeps its identity from being reused while it is in the memo.
+    _map_values_memo.insert(0, (packet, values))
+    del _map_values_memo[_MAP_VALUES_KEPT:]
+    return values
 
 
 def read_frame(data: bytes, counters: Counter[str], who: str) -> MeshPacket | None:
@@ -90,10 +113,8 @@ def merge_heard(
     if isinstance(packet, Hello):
         # The same Hello reaches every receiver: its values are looked up once (memoised).
         pheromone.merge_dequantised(packet.patch_centre_cell, dequantised_patch(packet.patch))
-    elif whole_map and isinstance(packet, WidePheromoneMapShare):
-        pheromone.merge_map(dequantise_bits(packet.codes, packet.bits))
     elif whole_map:
-        pheromone.merge_map(dequantise(packet.codes))
+        pheromone.merge_unit_map(_map_values(packet))
     else:
         counters["maps_ignored"] += 1
 

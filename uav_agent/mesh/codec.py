@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import math
 import operator
+import re
 import struct
+from collections.abc import Sequence
 
 from uav_agent.mesh.packet_types import WireFormatError
 
@@ -17,6 +19,8 @@ _U16 = struct.Struct(">H")
 _U32 = struct.Struct(">I")
 _I16 = struct.Struct(">h")
 _I32 = struct.Struct(">i")
+_FORMAT_ITEM = re.compile(r"(\d*)([a-zA-Z?])")
+_UNSIGNED_MAX = {"B": 0xFF, "H": 0xFFFF, "I": 0xFFFFFFFF}
 
 
 class Reader:
@@ -60,6 +64,11 @@ class Reader:
 
     def raw(self, n: int, field: str) -> bytes:
         return bytes(self._take(n, field))
+
+    def unpack(self, layout: struct.Struct, field: str) -> tuple[int, ...]:
+        """The fields of ``layout`` (integers only) at once: the bounds-checked equivalent
+        of reading them one by one, at one call's cost (Notify link lists, id lists)."""
+        return tuple(layout.unpack(self._take(layout.size, field)))
 
     def remaining(self) -> int:
         """Bytes not read yet."""
@@ -107,8 +116,30 @@ class Writer:
     def raw(self, data: bytes) -> None:
         self._parts.append(data)
 
+    def pack(self, layout: struct.Struct, values: Sequence[int], field: str) -> None:
+        """``values`` as the unsigned fields of ``layout`` (``B``, ``H``, ``I`` only), checked
+        as :meth:`u8`, :meth:`u16` and :meth:`u32` check them, with their errors."""
+        try:
+            self._parts.append(layout.pack(*values))
+        except struct.error:
+            # struct refuses exactly what _check refuses: say which value, as the one-by-one
+            # writers would.
+            codes = _field_codes(layout.format)
+            if len(codes) != len(values):
+                raise WireFormatError(
+                    f"{self.packet}.{field}: {len(values)} values for {len(codes)} fields"
+                ) from None
+            for code, value in zip(codes, values, strict=True):
+                self._check(value, 0, _UNSIGNED_MAX[code], field)
+            raise  # not reached: some value above failed its check
+
     def getvalue(self) -> bytes:
         return b"".join(self._parts)
+
+
+def _field_codes(fmt: str) -> str:
+    """``">2HB"`` -> ``"HHB"``: one code per field of a struct format."""
+    return "".join(code * int(count or 1) for count, code in _FORMAT_ITEM.findall(fmt))
 
 
 def fixed_point(value: float, scale: float, packet: str, field: str) -> int:

@@ -16,6 +16,8 @@ message names the packet and the field (``"Rreq.path: truncated ..."``).
 from __future__ import annotations
 
 import dataclasses
+import functools
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -45,11 +47,27 @@ def _put_decis(w: Writer, seconds: float, field: str) -> None:
     w.u16(fixed_point(seconds, 10.0, w.packet, field), field)
 
 
-def _put_energy(w: Writer, pct: float, field: str) -> None:
+def _energy_value(w: Writer, pct: float, field: str) -> int:
     value = fixed_point(pct, 100.0, w.packet, field)
     if not 0 <= value <= ENERGY_MAX:
         raise WireFormatError(f"{w.packet}.{field}: {pct} % out of range 0..100")
-    w.u16(value, field)
+    return value
+
+
+def _put_energy(w: Writer, pct: float, field: str) -> None:
+    w.u16(_energy_value(w, pct, field), field)
+
+
+@functools.lru_cache(maxsize=4 * MAX_IDS)
+def _u16s(count: int) -> struct.Struct:
+    """``count`` big-endian u16 fields (id lists, link lists: at most 3 x 255)."""
+    return struct.Struct(f">{count}H")
+
+
+@functools.lru_cache(maxsize=MAX_IDS + 1)
+def _node_layout(count: int) -> struct.Struct:
+    """``count`` pipe nodes: u16 id, u16 energy, u8 IL each."""
+    return struct.Struct(">" + "HHB" * count)
 
 
 def _get_energy(r: Reader, field: str) -> float:
@@ -72,13 +90,12 @@ def _put_ids(w: Writer, ids: Sequence[int], field: str) -> None:
     if len(ids) > MAX_IDS:
         raise WireFormatError(f"{w.packet}.{field}: {len(ids)} ids, at most {MAX_IDS}")
     w.u8(len(ids), field)
-    for node_id in ids:
-        w.u16(node_id, field)
+    w.pack(_u16s(len(ids)), ids, field)
 
 
 def _get_ids(r: Reader, field: str) -> tuple[int, ...]:
     count = r.u8(field)
-    return tuple(r.u16(field) for _ in range(count))
+    return r.unpack(_u16s(count), field)
 
 
 def _put_count(w: Writer, n: int, field: str) -> None:
@@ -331,15 +348,15 @@ class NotifySource:
         _put_ms(w, self.send_time_s, "send_time")
         _put_ids(w, self.route, "route")
         _put_count(w, len(self.nodes), "nodes")
+        node_fields: list[int] = []
         for node in self.nodes:
-            w.u16(node.node_id, "nodes")
-            _put_energy(w, node.energy_pct, "nodes")
-            w.u8(node.il, "nodes")
+            node_fields += (node.node_id, _energy_value(w, node.energy_pct, "nodes"), node.il)
+        w.pack(_node_layout(len(self.nodes)), node_fields, "nodes")
         _put_count(w, len(self.links), "links")
+        link_fields: list[int] = []
         for link in self.links:
-            w.u16(link.a, "links")
-            w.u16(link.b, "links")
-            _put_decis(w, link.llt_s, "links")
+            link_fields += (link.a, link.b, fixed_point(link.llt_s, 10.0, w.packet, "links"))
+        w.pack(_u16s(3 * len(self.links)), link_fields, "links")
         return frame(PacketType.NOTIFY_SOURCE, w.getvalue())
 
     @classmethod
@@ -350,12 +367,23 @@ class NotifySource:
         send_time_s = r.u32("send_time") / 1000.0
         route = _get_ids(r, "route")
         n_nodes = r.u8("nodes")
+        node_fields = r.unpack(_node_layout(n_nodes), "nodes")
+        for energy in node_fields[1::3]:
+            if energy > ENERGY_MAX:
+                raise r.error("nodes", f"{energy} exceeds {ENERGY_MAX} (100 %)")
         nodes = tuple(
-            PipeNode(r.u16("nodes"), _get_energy(r, "nodes"), r.u8("nodes")) for _ in range(n_nodes)
+            PipeNode(node_id, energy / 100.0, il)
+            for node_id, energy, il in zip(
+                node_fields[0::3], node_fields[1::3], node_fields[2::3], strict=True
+            )
         )
         n_links = r.u8("links")
+        link_fields = r.unpack(_u16s(3 * n_links), "links")
         links = tuple(
-            PipeLink(r.u16("links"), r.u16("links"), r.u16("links") / 10.0) for _ in range(n_links)
+            PipeLink(a, b, llt / 10.0)
+            for a, b, llt in zip(
+                link_fields[0::3], link_fields[1::3], link_fields[2::3], strict=True
+            )
         )
         r.done()
         return cls(bs_id, source_id, send_time_s, route, nodes, links)

@@ -80,6 +80,14 @@ def dequantise_bits(codes: NDArray[np.integer], bits: int) -> FloatGrid:
     return np.asarray(codes, dtype=np.float64) / float((1 << bits) - 1)
 
 
+def unit_map(values: NDArray[np.floating]) -> FloatGrid:
+    """``values`` as a read-only float64 array clipped to ``[0, 1]``, ready for
+    :meth:`PheromoneMap.merge_unit_map` (the clip :meth:`PheromoneMap.merge_map` applies)."""
+    out = np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0)
+    out.flags.writeable = False
+    return out
+
+
 @lru_cache(maxsize=1024)
 def dequantised_patch(codes: tuple[int, ...]) -> FloatGrid:
     """The values of a Hello's 25 patch codes as a read-only 5 x 5 array (``[dy + 2, dx + 2]``).
@@ -353,12 +361,16 @@ class PheromoneMap:
 
     def merge_map(self, other: NDArray[np.floating]) -> None:
         """Whole-map merge (the authors' code): element-wise max with another map."""
-        arr = np.asarray(other, dtype=np.float64)
-        if arr.shape != self.grid.shape:
-            raise ValueError(f"merge_map: shape {arr.shape} != {self.grid.shape}")
+        self.merge_unit_map(np.clip(np.asarray(other, dtype=np.float64), 0.0, 1.0))
+
+    def merge_unit_map(self, values: FloatGrid) -> None:
+        """:meth:`merge_map` of float64 values already in ``[0, 1]`` (a received map
+        dequantised and clipped once for all its receivers: :func:`unit_map`)."""
+        if values.shape != self.grid.shape:
+            raise ValueError(f"merge_map: shape {values.shape} != {self.grid.shape}")
         if self._pending_cells:
             self._apply_pending()
-        np.maximum(self._values, np.clip(arr, 0.0, 1.0), out=self._values)
+        np.maximum(self._values, values, out=self._values)
 
     def scoring_map(self, mask: BoolGrid | None = None) -> FloatGrid:
         """The smoothed map that candidates are scored on, clipped to ``[0, 1]``.

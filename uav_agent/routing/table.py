@@ -15,7 +15,7 @@ removes the others (the owner reports them), so a late timer cannot revive a dea
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,7 +71,12 @@ class RouteTable:
         entry = self.get(flow_id, now)
         if entry is None:
             return False
-        self._entries[flow_id] = replace(entry, expires_at_s=now + self.lifetime_s)
+        expires = now + self.lifetime_s
+        if entry.expires_at_s != expires:  # every burst of a frame refreshes at the same now
+            # The constructor, not dataclasses.replace: this runs for each data burst heard.
+            self._entries[flow_id] = RouteEntry(
+                entry.flow_id, entry.next_hop, entry.prev_hop, entry.route, entry.route_id, expires
+            )
         return True
 
     def remove(self, flow_id: int) -> RouteEntry | None:
