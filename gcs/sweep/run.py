@@ -116,7 +116,7 @@ def _sigint_ignored() -> contextlib.AbstractContextManager[None]:
 def connect(scheduler: str | None, workers: int | None = None) -> Cluster:
     """A client of the cluster at ``scheduler`` (``tcp://HOST:PORT``), or of a new local one:
     ``workers`` processes (default one per core) of one thread each, on 127.0.0.1, no
-    dashboard. Raises :class:`SweepConnectError`."""
+    dashboard, every port picked free. Raises :class:`SweepConnectError`."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -137,7 +137,11 @@ def connect(scheduler: str | None, workers: int | None = None) -> Cluster:
                 n_workers=n,
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=None,
+                # No dashboard, and the scheduler's own HTTP server (health, metrics) on a
+                # free loopback port: its default 8787 is taken by the first cluster
+                # running on the machine, and the next one then warns as it moves off it.
+                dashboard_address="127.0.0.1:0",
+                scheduler_kwargs={"dashboard": False},
                 host="127.0.0.1",
                 silence_logs=logging.ERROR,
             )

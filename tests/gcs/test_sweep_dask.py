@@ -13,6 +13,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,6 +86,25 @@ def wait_for_first_result(out: Path, alive: Any = None) -> None:
 def local() -> Iterator[Cluster]:
     with connect(None, 2) as cluster:
         yield cluster
+
+
+def test_the_local_cluster_listens_on_loopback_only(local: Cluster) -> None:
+    # The scheduler, its HTTP server and the workers all listen on loopback only.
+    info = local.client.scheduler_info()
+    assert info["address"].startswith("tcp://127.0.0.1:")
+    http = local.local.scheduler.http_server
+    assert http.address == "127.0.0.1"
+    for worker in info["workers"]:
+        assert worker.startswith("tcp://127.0.0.1:")
+
+
+def test_a_second_local_cluster_does_not_warn_about_a_taken_port(local: Cluster) -> None:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with connect(None, 1) as second:
+            assert second.client.scheduler_info()["address"] != local.client.scheduler.address
+    taken = [str(w.message) for w in caught if "already in use" in str(w.message)]
+    assert taken == []
 
 
 @dataclass(frozen=True)
