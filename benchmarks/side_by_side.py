@@ -36,7 +36,6 @@ ROOT = Path(__file__).resolve().parents[1]
 @dataclass(frozen=True)
 class Side:
     name: str
-    tree: Path
     output: str
     cpu_s: float
     wall_s: float
@@ -83,9 +82,9 @@ def run_both(
             stderr=subprocess.STDOUT,
             preexec_fn=_pinned(core),  # only sets the child's affinity
         )
-        started.append((name, tree, proc, out, time.monotonic()))
+        started.append((name, proc, out, time.monotonic()))
     sides = []
-    for name, tree, proc, out, t0 in started:
+    for name, proc, out, t0 in started:
         _, status, usage = os.wait4(proc.pid, 0)
         wall = time.monotonic() - t0
         proc.returncode = os.waitstatus_to_exitcode(status)
@@ -93,7 +92,7 @@ def run_both(
         text = out.read().decode(errors="replace")
         out.close()
         cpu = usage.ru_utime + usage.ru_stime
-        sides.append(Side(name, tree, text, cpu, wall, proc.returncode))
+        sides.append(Side(name, text, cpu, wall, proc.returncode))
     return sides
 
 

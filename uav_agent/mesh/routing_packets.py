@@ -43,8 +43,12 @@ def _put_ms(w: Writer, seconds: float, field: str) -> None:
     w.u32(fixed_point(seconds, 1000.0, w.packet, field), field)
 
 
+def _decis_value(w: Writer, seconds: float, field: str) -> int:
+    return fixed_point(seconds, 10.0, w.packet, field)
+
+
 def _put_decis(w: Writer, seconds: float, field: str) -> None:
-    w.u16(fixed_point(seconds, 10.0, w.packet, field), field)
+    w.u16(_decis_value(w, seconds, field), field)
 
 
 def _energy_value(w: Writer, pct: float, field: str) -> int:
@@ -70,11 +74,14 @@ def _node_layout(count: int) -> struct.Struct:
     return struct.Struct(">" + "HHB" * count)
 
 
-def _get_energy(r: Reader, field: str) -> float:
-    value = r.u16(field)
+def _energy_of(r: Reader, value: int, field: str) -> float:
     if value > ENERGY_MAX:
         raise r.error(field, f"{value} exceeds {ENERGY_MAX} (100 %)")
     return value / 100.0
+
+
+def _get_energy(r: Reader, field: str) -> float:
+    return _energy_of(r, r.u16(field), field)
 
 
 def _put_position(w: Writer, position: Vec2, field: str) -> None:
@@ -355,7 +362,7 @@ class NotifySource:
         _put_count(w, len(self.links), "links")
         link_fields: list[int] = []
         for link in self.links:
-            link_fields += (link.a, link.b, fixed_point(link.llt_s, 10.0, w.packet, "links"))
+            link_fields += (link.a, link.b, _decis_value(w, link.llt_s, "links"))
         w.pack(_u16s(3 * len(self.links)), link_fields, "links")
         return frame(PacketType.NOTIFY_SOURCE, w.getvalue())
 
@@ -368,11 +375,8 @@ class NotifySource:
         route = _get_ids(r, "route")
         n_nodes = r.u8("nodes")
         node_fields = r.unpack(_node_layout(n_nodes), "nodes")
-        for energy in node_fields[1::3]:
-            if energy > ENERGY_MAX:
-                raise r.error("nodes", f"{energy} exceeds {ENERGY_MAX} (100 %)")
         nodes = tuple(
-            PipeNode(node_id, energy / 100.0, il)
+            PipeNode(node_id, _energy_of(r, energy, "nodes"), il)
             for node_id, energy, il in zip(
                 node_fields[0::3], node_fields[1::3], node_fields[2::3], strict=True
             )

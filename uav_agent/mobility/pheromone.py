@@ -361,7 +361,7 @@ class PheromoneMap:
 
     def merge_map(self, other: NDArray[np.floating]) -> None:
         """Whole-map merge (the authors' code): element-wise max with another map."""
-        self.merge_unit_map(np.clip(np.asarray(other, dtype=np.float64), 0.0, 1.0))
+        self.merge_unit_map(unit_map(other))
 
     def merge_unit_map(self, values: FloatGrid) -> None:
         """:meth:`merge_map` of float64 values already in ``[0, 1]`` (a received map
