@@ -5,6 +5,7 @@ core and prints, for each, the wall time, simulated seconds per wall second and 
 and connectivity figures of the run (so a speed-up that changes behaviour shows).
 
 Usage: python benchmarks/engine_coverage_bench.py [--uavs 30 50] [--duration 3000] [--seed 1]
+       [--set KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -27,6 +28,14 @@ def main() -> None:
     p.add_argument("--uavs", type=int, nargs="+", default=[30, 50])
     p.add_argument("--duration", type=float, default=3000.0)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a scenario override after the benchmark's own (repeatable), e.g. to run the "
+        "same work as an older version: --set mobility.connectivity=one-hop",
+    )
     args = p.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
@@ -41,6 +50,7 @@ def main() -> None:
                 "targets.set=null",
                 "targets.positions_m=[]",
                 "routing.scheme=aodv",
+                *args.set,
             ],
         )
         engine = SwarmEngine(scenario, args.seed)

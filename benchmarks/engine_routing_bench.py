@@ -6,7 +6,7 @@ routing figures of the run (so a speed-up that changes behaviour shows). Issue t
 most 60 s a run on one core (aim 30).
 
 Usage: python benchmarks/engine_routing_bench.py [--schemes tc-pipe pipe ...] [--uavs 50]
-       [--rate 3.5] [--duration 3000] [--seed 1]
+       [--rate 3.5] [--duration 3000] [--seed 1] [--set KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -32,6 +32,14 @@ def main() -> None:
     p.add_argument("--rate", type=float, default=3.5, help="Mbit/s per flow")
     p.add_argument("--duration", type=float, default=3000.0)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a scenario override after the benchmark's own (repeatable), e.g. to run the "
+        "same work as an older version: --set mobility.connectivity=one-hop",
+    )
     args = p.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
@@ -45,6 +53,7 @@ def main() -> None:
                 f"run.duration_s={args.duration}",
                 f"run.metrics_end_s={args.duration}",
                 f"run.metrics_start_s={min(1000.0, args.duration / 3)}",
+                *args.set,
             ],
         )
         engine = SwarmEngine(scenario, args.seed)
