@@ -129,7 +129,7 @@ class UavAgent(MeshNode):
         if now + 1e-9 >= self._next_control:
             self._control(now)
             self._next_control = now + self.params.control_period_s
-            if self._plan(now) != self._announced:
+            if self._can_trigger_hello() and self._plan(now) != self._announced:
                 # Others score their candidates on this node's plan: tell them now.
                 self._trigger_hello(now)
 

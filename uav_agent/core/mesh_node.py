@@ -210,12 +210,17 @@ class MeshNode:
             if periodic:
                 self._next_hello = now + hello_interval(self.rng, p.neighbours)
 
+    def _can_trigger_hello(self) -> bool:
+        """Whether :meth:`_trigger_hello` would ask for a Hello now: triggered Hellos are on
+        and none is pending. Lets a caller skip working out whether it should."""
+        return self.params.neighbours.triggered_gap_s > 0 and self._triggered_hello == math.inf
+
     def _trigger_hello(self, now: float) -> None:
         """Ask for a Hello between periodic ones, no sooner than ``triggered_gap_s`` after
         the previous Hello (rate limit); a pending one stands."""
-        gap = self.params.neighbours.triggered_gap_s
-        if gap <= 0 or self._triggered_hello < math.inf:
+        if not self._can_trigger_hello():
             return
+        gap = self.params.neighbours.triggered_gap_s
         self._triggered_hello = max(now, self._last_hello_at + gap)
 
     def handle_timer(self, now: float) -> None:

@@ -154,10 +154,8 @@ class NeighbourRecord:
 
     def planned_point(self, grid: Grid) -> Vec2:
         """Where its planned route is measured from: its next waypoint, else its position."""
-        h = self.hello
-        if h.next_waypoint_cell is None:
-            return h.position
-        return grid.cell_centre(*h.next_waypoint_cell)
+        point = _plan_of(self.hello, grid).waypoint
+        return self.hello.position if point is None else point
 
     def counts_as_planned(self, own_id: int, seq_floor: int) -> bool:
         """Whether its planned route counts for node ``own_id``: announced, not resting on
@@ -174,26 +172,70 @@ class NeighbourRecord:
         models need no clock shared with the sender (propagation delay is negligible). The
         planned hop count shows only where it counts (:meth:`counts_as_planned`)."""
         h = self.hello
-        wp = None if h.next_waypoint_cell is None else grid.cell_centre(*h.next_waypoint_cell)
+        plan = _plan_of(h, grid)
         planned = h.planned_hop_count if self.counts_as_planned(own_id, seq_floor) else None
-        beyond = tuple(
-            grid.cell_centre(*e.cell)
-            for e in h.planned_neighbours
-            if e.node_id != own_id and e.parent != own_id
-        )
+        beyond = plan.beyond
+        if own_id in plan.involved:  # rare: most receivers are neither listed nor a parent
+            beyond = tuple(
+                centre
+                for node_id, parent, centre in plan.entries
+                if node_id != own_id and parent != own_id
+            )
         # Positional: one view per received Hello, and keywords cost more to pass.
         return NeighbourView(
             h.node_id,
             h.position,
             h.velocity,
             self.heard_at_s,
-            wp,
+            plan.waypoint,
             h.hop_count,
             planned,
             h.loiter_centre,
             h.loiter_radius_m,
             beyond,
         )
+
+
+class _HelloPlan:
+    """What every receiver derives alike from one Hello's plan fields: the centre of its
+    next-waypoint cell and of each listed planned neighbour's cell.
+
+    The engine decodes a Hello once and hands the same object to all its receivers (about 7
+    each), which used to convert the same cells once per receiver: a tenth of a coverage
+    run. Kept by the Hello's identity (:func:`_plan_of`)."""
+
+    __slots__ = ("beyond", "entries", "grid", "hello", "involved", "waypoint")
+
+    def __init__(self, hello: Hello, grid: Grid) -> None:
+        self.hello = hello  # held, so that its id is not reused while this is kept
+        self.grid = grid
+        cell = hello.next_waypoint_cell
+        self.waypoint: Vec2 | None = None if cell is None else grid.cell_centre(*cell)
+        centre = grid.cell_centre
+        self.entries: tuple[tuple[int, int, Vec2], ...] = tuple(
+            (e.node_id, e.parent, centre(*e.cell)) for e in hello.planned_neighbours
+        )
+        self.beyond: tuple[Vec2, ...] = tuple(c for _, _, c in self.entries)
+        """Every listed centre: the view of a receiver that is neither listed nor a parent."""
+        self.involved = frozenset([n for n, _, _ in self.entries] + [p for _, p, _ in self.entries])
+
+
+_PLANS: dict[int, _HelloPlan] = {}
+_PLANS_KEPT = 256
+"""Plans kept, newest last: more than the Hellos in flight between a send and the last
+receiver's view of it (one round of the engine's deliveries)."""
+
+
+def _plan_of(hello: Hello, grid: Grid) -> _HelloPlan:
+    """``hello``'s :class:`_HelloPlan` on ``grid``, made once per Hello object."""
+    key = id(hello)
+    plan = _PLANS.get(key)
+    if plan is None or plan.hello is not hello or plan.grid is not grid:
+        plan = _HelloPlan(hello, grid)
+        if len(_PLANS) >= _PLANS_KEPT:
+            del _PLANS[next(iter(_PLANS))]
+        _PLANS[key] = plan
+    return plan
 
 
 @dataclass(frozen=True, slots=True)
@@ -451,14 +493,17 @@ class NeighbourTable:
         best: NeighbourRecord | None = None
         best_key = (0, 0)
         for r in self.live(now):  # by id: the first of equal keys wins
-            if not r.counts_as_planned(own_id, floor):
-                continue
             h = r.hello
-            pe, pn = r.planned_point(grid)
+            hops = h.planned_hop_count
+            # counts_as_planned, inlined: this loop runs for every Hello sent and every
+            # control step, over every neighbour.
+            if hops is None or h.planned_parent == own_id or h.planned_seq < floor:
+                continue
+            point = _plan_of(h, grid).waypoint
+            pe, pn = h.position if point is None else point
             if (pe - oe) * (pe - oe) + (pn - on) * (pn - on) > r2:
                 continue
-            assert h.planned_hop_count is not None  # counts_as_planned
-            key = (h.planned_hop_count, -h.planned_seq)
+            key = (hops, -h.planned_seq)
             if best is None or key < best_key:
                 best, best_key = r, key
         if best is None:
