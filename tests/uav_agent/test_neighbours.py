@@ -5,18 +5,22 @@ from __future__ import annotations
 
 import math
 import random
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from uav_agent.config.enums import BsConnectivity
 from uav_agent.core.agent import UavAgent
 from uav_agent.core.base_station import BaseStation
 from uav_agent.core.io import Telemetry
 from uav_agent.core.params import AgentParams
-from uav_agent.mesh.hello import Hello
+from uav_agent.mesh.hello import Hello, PlannedEntry
 from uav_agent.mesh.neighbours import NeighbourParams, NeighbourTable, hello_interval
+from uav_agent.mobility.bscap import BscapParams
+from uav_agent.mobility.concov import ConcovParams
 from uav_agent.mobility.grid import Grid
 
 BS_ID = 0
@@ -464,3 +468,49 @@ def test_params_validation() -> None:
         NeighbourParams(max_hop_count=255)
     with pytest.raises(ValueError):
         NeighbourParams(route_timeout_periods=0)
+
+
+# --- views with and without the plans ---------------------------------------------------
+
+
+def _planned_hello(node_id: int) -> Hello:
+    return replace(
+        hello(node_id, 1, t=1.0, wp=(12, 7), seq=3),
+        planned_hop_count=2,
+        planned_parent=9,
+        planned_seq=3,
+        planned_neighbours=(PlannedEntry(8, (20, 20), 0), PlannedEntry(7, (1, 1), 1)),
+    )
+
+
+@pytest.mark.parametrize("plans", [True, False])
+def test_views_carry_the_plans_only_where_asked(plans: bool) -> None:
+    table = NeighbourTable(1, params=NeighbourParams(), plans_in_views=plans)
+    table.on_hello(hello(0, 0, t=1.0, seq=3), now=1.0)  # the BS: its number makes plans count
+    table.on_hello(_planned_hello(2), now=1.0)
+    (view,) = [v for v in table.mobility_views(1.5, Grid()) if v.node_id == 2]
+    assert view.next_waypoint == (1250.0, 750.0)  # what every model reads is there either way
+    assert view.hop_count == 1
+    if plans:
+        assert view.planned_hop_count == 2
+        assert view.planned_beyond == ((2050.0, 2050.0),)  # entry 7 rests on node 1: left out
+    else:
+        assert view.planned_hop_count is None and view.planned_beyond == ()
+
+
+@pytest.mark.parametrize(
+    ("rule", "expected"),
+    [
+        (BsConnectivity.DISTRIBUTED, True),
+        (BsConnectivity.ORACLE, False),
+        (BsConnectivity.ONE_HOP, False),
+    ],
+)
+def test_an_agent_asks_for_plans_only_under_the_distributed_rule(
+    rule: BsConnectivity, expected: bool
+) -> None:
+    params = AgentParams(mobility_params=BscapParams(connectivity=rule))
+    agent = UavAgent(3, params, np.random.default_rng(1))
+    assert agent.neighbours.plans_in_views is expected
+    concov = AgentParams(mobility_model="concov", mobility_params=ConcovParams())
+    assert UavAgent(3, concov, np.random.default_rng(1)).neighbours.plans_in_views is False

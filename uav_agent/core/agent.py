@@ -27,6 +27,7 @@ from uav_agent.mobility.pheromone import BoolGrid
 from uav_agent.mobility.records import OracleView, OwnState, Reason
 from uav_agent.mobility.registry import MobilityModel, create_mobility_model
 from uav_agent.routing.base import OwnState as RoutingOwnState
+from uav_agent.routing.base import RoutingScheme
 from uav_agent.routing.relay import RelayRouting
 
 
@@ -65,6 +66,8 @@ class UavAgent(MeshNode):
         self._announced: tuple[Cell | None, PlannedRoute] | None = None
         # The last motion command handed to the adapter (its loiter circle is announced).
         self._motion: Command | None = None
+        # Only the Relay scheme hands out relay points; the others need no look per frame.
+        self._may_relay = type(self.routing).relay_point is not RoutingScheme.relay_point
 
     # --- inputs -----------------------------------------------------------------------------
 
@@ -86,7 +89,11 @@ class UavAgent(MeshNode):
         # A relay role taken on this frame (Relay's RREP): circle at once, not at the next
         # control tick; the link test assumed the plane circles from where it forwarded the
         # RREQ, and every second of straight flight first adds about v / 2 to its reach.
-        if self.role is Role.SEARCH and self.routing.relay_point(now) is not None:
+        if (
+            self._may_relay
+            and self.role is Role.SEARCH
+            and self.routing.relay_point(now) is not None
+        ):
             tel = self.telemetry
             if tel is not None:
                 self._roles(now, tel)

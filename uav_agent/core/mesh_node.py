@@ -53,7 +53,12 @@ class MeshNode:
         self.rng = rng
         self._is_bs = is_bs
         self.pheromone = PheromoneMap(params.grid, params.evaporation, params.diffusion)
-        self.neighbours = NeighbourTable(node_id, is_bs=is_bs, params=params.neighbours)
+        self.neighbours = NeighbourTable(
+            node_id,
+            is_bs=is_bs,
+            params=params.neighbours,
+            plans_in_views=params.reads_planned_views,
+        )
         self.counters: Counter[str] = Counter()
         self._who = who
         start = params.start_time_s

@@ -6,7 +6,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from uav_agent.config import Scenario
-from uav_agent.config.enums import AvoidancePush, MobilityModel, PheromoneMerge
+from uav_agent.config.enums import (
+    AvoidancePush,
+    BsConnectivity,
+    MobilityModel,
+    PheromoneMerge,
+)
 from uav_agent.mesh.neighbours import NeighbourParams
 from uav_agent.mobility.bscap import BscapParams
 from uav_agent.mobility.concov import ConcovParams
@@ -59,6 +64,13 @@ class AgentParams:
     return_to_bs_below_threshold: bool = False
     relay: RelayParams = field(default_factory=RelayParams)
     """The Relay scheme's circle and role parameters (handed to the UAV's RelayRouting)."""
+
+    @property
+    def reads_planned_views(self) -> bool:
+        """Whether the mobility model reads the neighbours' plans (planned hop counts and
+        two-hop planned points) from its views: only BS-CAP's distributed rule does."""
+        m = self.mobility_params
+        return isinstance(m, BscapParams) and m.connectivity is BsConnectivity.DISTRIBUTED
 
     @property
     def oracle_connectivity(self) -> bool:

@@ -154,8 +154,10 @@ class NeighbourRecord:
 
     def planned_point(self, grid: Grid) -> Vec2:
         """Where its planned route is measured from: its next waypoint, else its position."""
-        point = _plan_of(self.hello, grid).waypoint
-        return self.hello.position if point is None else point
+        h = self.hello
+        if h.next_waypoint_cell is None:
+            return h.position
+        return grid.cell_centre(*h.next_waypoint_cell)
 
     def counts_as_planned(self, own_id: int, seq_floor: int) -> bool:
         """Whether its planned route counts for node ``own_id``: announced, not resting on
@@ -167,75 +169,44 @@ class NeighbourRecord:
             and h.planned_seq >= seq_floor
         )
 
-    def to_view(self, grid: Grid, own_id: int = -1, seq_floor: int = 1) -> NeighbourView:
+    def to_view(
+        self, grid: Grid, own_id: int = -1, seq_floor: int = 1, *, plans: bool = True
+    ) -> NeighbourView:
         """The mobility models' view. The position fix is taken at reception time, so the
         models need no clock shared with the sender (propagation delay is negligible). The
-        planned hop count shows only where it counts (:meth:`counts_as_planned`)."""
+        planned hop count shows only where it counts (:meth:`counts_as_planned`).
+
+        ``plans=False`` leaves the planned hop count and the two-hop planned points out
+        (None and empty): for a model that reads neither (every rule but BS-CAP's
+        distributed one), which then need not be worked out for every Hello received."""
         h = self.hello
-        plan = _plan_of(h, grid)
-        planned = h.planned_hop_count if self.counts_as_planned(own_id, seq_floor) else None
-        beyond = plan.beyond
-        if own_id in plan.involved:  # rare: most receivers are neither listed nor a parent
-            beyond = tuple(
-                centre
-                for node_id, parent, centre in plan.entries
-                if node_id != own_id and parent != own_id
-            )
+        cell = h.next_waypoint_cell
+        wp = None if cell is None else grid.cell_centre(*cell)
+        planned: int | None = None
+        beyond: tuple[Vec2, ...] = ()
+        if plans:
+            if self.counts_as_planned(own_id, seq_floor):
+                planned = h.planned_hop_count
+            if h.planned_neighbours:
+                centre = grid.cell_centre
+                beyond = tuple(
+                    centre(*e.cell)
+                    for e in h.planned_neighbours
+                    if e.node_id != own_id and e.parent != own_id
+                )
         # Positional: one view per received Hello, and keywords cost more to pass.
         return NeighbourView(
             h.node_id,
             h.position,
             h.velocity,
             self.heard_at_s,
-            plan.waypoint,
+            wp,
             h.hop_count,
             planned,
             h.loiter_centre,
             h.loiter_radius_m,
             beyond,
         )
-
-
-class _HelloPlan:
-    """What every receiver derives alike from one Hello's plan fields: the centre of its
-    next-waypoint cell and of each listed planned neighbour's cell.
-
-    The engine decodes a Hello once and hands the same object to all its receivers (about 7
-    each), which used to convert the same cells once per receiver: a tenth of a coverage
-    run. Kept by the Hello's identity (:func:`_plan_of`)."""
-
-    __slots__ = ("beyond", "entries", "grid", "hello", "involved", "waypoint")
-
-    def __init__(self, hello: Hello, grid: Grid) -> None:
-        self.hello = hello  # held, so that its id is not reused while this is kept
-        self.grid = grid
-        cell = hello.next_waypoint_cell
-        self.waypoint: Vec2 | None = None if cell is None else grid.cell_centre(*cell)
-        centre = grid.cell_centre
-        self.entries: tuple[tuple[int, int, Vec2], ...] = tuple(
-            (e.node_id, e.parent, centre(*e.cell)) for e in hello.planned_neighbours
-        )
-        self.beyond: tuple[Vec2, ...] = tuple(c for _, _, c in self.entries)
-        """Every listed centre: the view of a receiver that is neither listed nor a parent."""
-        self.involved = frozenset([n for n, _, _ in self.entries] + [p for _, p, _ in self.entries])
-
-
-_PLANS: dict[int, _HelloPlan] = {}
-_PLANS_KEPT = 256
-"""Plans kept, newest last: more than the Hellos in flight between a send and the last
-receiver's view of it (one round of the engine's deliveries)."""
-
-
-def _plan_of(hello: Hello, grid: Grid) -> _HelloPlan:
-    """``hello``'s :class:`_HelloPlan` on ``grid``, made once per Hello object."""
-    key = id(hello)
-    plan = _PLANS.get(key)
-    if plan is None or plan.hello is not hello or plan.grid is not grid:
-        plan = _HelloPlan(hello, grid)
-        if len(_PLANS) >= _PLANS_KEPT:
-            del _PLANS[next(iter(_PLANS))]
-        _PLANS[key] = plan
-    return plan
 
 
 @dataclass(frozen=True, slots=True)
@@ -263,6 +234,8 @@ class NeighbourTable:
         own_id: this node's id (its own Hellos, if echoed back, are ignored).
         is_bs: whether this node is the BS (hop count 0).
         params: timing and hop-count parameters (fixed for the table's life).
+        plans_in_views: whether the mobility views carry the neighbours' plans (see
+            :meth:`mobility_views`; default True).
 
     Speed: the engine asks for the deadline, the live entries and the mobility views many
     times per received Hello, so the table keeps them (the earliest expiry, the entries in
@@ -286,13 +259,22 @@ class NeighbourTable:
         "is_bs",
         "own_id",
         "params",
+        "plans_in_views",
     )
 
     def __init__(
-        self, own_id: int, *, is_bs: bool = False, params: NeighbourParams | None = None
+        self,
+        own_id: int,
+        *,
+        is_bs: bool = False,
+        params: NeighbourParams | None = None,
+        plans_in_views: bool = True,
     ) -> None:
         self.own_id = own_id
         self.is_bs = is_bs
+        self.plans_in_views = plans_in_views
+        """Whether :meth:`mobility_views` carry the neighbours' planned hop counts and
+        two-hop planned points (BS-CAP's distributed rule reads them; nothing else does)."""
         self.params = params if params is not None else NeighbourParams()
         self._expiry_s = self.params.expiry_s
         self._route_timeout_s = self.params.route_timeout_s
@@ -499,8 +481,8 @@ class NeighbourTable:
             # control step, over every neighbour.
             if hops is None or h.planned_parent == own_id or h.planned_seq < floor:
                 continue
-            point = _plan_of(h, grid).waypoint
-            pe, pn = h.position if point is None else point
+            cell = h.next_waypoint_cell
+            pe, pn = h.position if cell is None else grid.cell_centre(*cell)
             if (pe - oe) * (pe - oe) + (pn - on) * (pn - on) > r2:
                 continue
             key = (hops, -h.planned_seq)
@@ -533,8 +515,21 @@ class NeighbourTable:
         )
 
     def mobility_views(self, now: float, grid: Grid) -> tuple[NeighbourView, ...]:
-        """Live neighbours as the mobility models take them (one grid per table)."""
+        """Live neighbours as the mobility models take them (one grid per table); without
+        their plans unless the table was made with ``plans_in_views``."""
         live = self.live(now)
+        if not self.plans_in_views:
+            if live is not self._views_for:
+                view_of = self._view_of
+                views = []
+                for r in live:
+                    v = view_of.get(r.hello.node_id)
+                    if v is None:
+                        v = view_of[r.hello.node_id] = r.to_view(grid, plans=False)
+                    views.append(v)
+                self._views = tuple(views)
+                self._views_for = live
+            return self._views
         floor = self.planned_seq_floor(now)
         floor_moved = floor != self._views_floor
         if floor_moved:
