@@ -11,6 +11,8 @@ import pytest
 
 from uav_agent.mesh.hello import Hello, MaskAnnouncement, NeighbourEntry, PlannedEntry
 from uav_agent.mesh.neighbours import NeighbourRecord
+from uav_agent.mesh.packet_types import PacketHeader, PacketType
+from uav_agent.mesh.routing_packets import PipeLink, PipeNode
 from uav_agent.mobility.mask import MaskOrientation
 from uav_agent.mobility.records import (
     CandidateScore,
@@ -19,6 +21,10 @@ from uav_agent.mobility.records import (
     OwnState,
     Reason,
 )
+from uav_agent.radio.burst import DataBurst
+from uav_agent.radio.layer import Transmission
+from uav_agent.routing.base import OwnState as RoutingOwnState
+from uav_agent.routing.table import RouteEntry
 from uav_agent.values import fast_frozen_init
 
 _HELLO = Hello(3, 1.5, (10.0, 20.0), (1.0, -2.0), (4, 5), tuple(range(25)), 2, 80.0, 1)
@@ -77,6 +83,16 @@ CASES: list[tuple[type, tuple[Any, ...], tuple[Any, ...]]] = [
         ),
         ((1.0, 2.0), Reason.KEEP),
     ),
+    (PacketHeader, (PacketType.HELLO, 120, 3), (PacketType.HELLO, 0)),
+    (PipeNode, (4, 55.5, 2), (0, 0.0, 0)),
+    (PipeLink, (4, 9, 12.5), (1, 2, 0.0)),
+    (Transmission, (1, 2, DataBurst(7, 0, 3, 1.0, 0.01, 3.0)), (0, 0, DataBurst(1, 5, 1, 0, 0, 1))),
+    (
+        RoutingOwnState,
+        ((1.0, 2.0), (3.0, 4.0), 80.0, (5.0, 6.0), 100.0),
+        ((0.0, 0.0), (0.0, 0.0), 0.0),
+    ),
+    (RouteEntry, (7, 3, 5, (7, 5, 0, 3), 11, 99.5), (7, None, None, (), 0, 0.0)),
 ]
 IDS = [cls.__name__ for cls, _, _ in CASES]
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any
+
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -94,3 +97,28 @@ def test_count_generated_before_matches_brute_force(
 def test_invalid_burst_rejected() -> None:
     with pytest.raises(ValueError):
         DataBurst(0, 0, 0, 0.0, 0.1, 3.0)
+
+
+@given(
+    count=st.integers(2, 500),
+    k=st.integers(1, 499),
+    hops=st.integers(0, 20),
+)
+def test_derived_bursts_equal_checked_ones(count: int, k: int, hops: int) -> None:
+    """hopped, split and join build their bursts without the constructor's check: the values
+    are the checked constructor's, field for field, and as immutable."""
+    k = min(k, count - 1)
+    b = DataBurst(3, 40, count, 12.5, 0.004, 3.0, hops)
+    assert b.hopped() == DataBurst(3, 40, count, 12.5, 0.004, 3.0, hops + 1)
+    head, tail = b.split(k)
+    assert head == DataBurst(3, 40, k, 12.5, 0.004, 3.0, hops)
+    assert tail == DataBurst(3, 40 + k, count - k, 12.5 + k * 0.004, 0.004, 3.0, hops)
+    assert head.join(tail) == DataBurst(3, 40, count, 12.5, 0.004, 3.0, hops)
+    for derived in (b.hopped(), head, tail):
+        assert type(derived) is DataBurst and hash(derived) == hash(DataBurst(*_fields(derived)))
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            derived.count = 1  # type: ignore[misc]
+
+
+def _fields(b: DataBurst) -> tuple[Any, ...]:
+    return tuple(getattr(b, f.name) for f in dataclasses.fields(b))

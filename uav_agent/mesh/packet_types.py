@@ -26,6 +26,8 @@ import struct
 from dataclasses import dataclass
 from enum import IntEnum
 
+from uav_agent.values import fast_frozen_init
+
 MAGIC = 0x50
 WIRE_VERSION = 3
 HEADER = struct.Struct(">BBBH")
@@ -56,6 +58,7 @@ class PacketType(IntEnum):
     PHEROMONE_MAP_WIDE = 11
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class PacketHeader:
     """The common header.

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 from uav_agent.mesh.codec import Reader, Writer, fixed_point
 from uav_agent.mesh.packet_types import PacketType, WireFormatError, frame, unframe
+from uav_agent.values import fast_frozen_init
 
 Vec2 = tuple[float, float]
 
@@ -303,6 +304,7 @@ class Rerr:
         return cls(reporter_id, entries)
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class PipeNode:
     """A node of the pipe: id, residual energy (percent, 0.01 % steps) and IL."""
@@ -312,6 +314,7 @@ class PipeNode:
     il: int
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class PipeLink:
     """A link of the pipe between nodes ``a`` and ``b``, with its LLT in seconds (0.1 s)."""

@@ -8,6 +8,7 @@ Splitting a burst (:meth:`split`) never creates or loses a packet, so counts are
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -62,10 +63,11 @@ class DataBurst:
             return None, self
         if k >= self.count:
             return self, None
-        head = DataBurst(
+        # Both parts hold at least one packet of a valid burst: no check to repeat.
+        head = _unchecked(
             self.flow_id, self.first_seq, k, self.gen_time_s, self.interval_s, self.ttl_s, self.hops
         )
-        tail = DataBurst(
+        tail = _unchecked(
             self.flow_id,
             self.first_seq + k,
             self.count - k,
@@ -78,7 +80,7 @@ class DataBurst:
 
     def hopped(self) -> DataBurst:
         """The same packets one link further."""
-        return DataBurst(
+        return _unchecked(
             self.flow_id,
             self.first_seq,
             self.count,
@@ -142,7 +144,7 @@ class DataBurst:
             or other.gen_time_s != self.gen_time_at(self.count)
         ):
             return None
-        return DataBurst(
+        return _unchecked(
             self.flow_id,
             self.first_seq,
             self.count + other.count,
@@ -151,3 +153,39 @@ class DataBurst:
             self.ttl_s,
             self.hops,
         )
+
+
+_new = object.__new__
+(
+    _set_flow,
+    _set_first,
+    _set_count,
+    _set_gen,
+    _set_interval,
+    _set_ttl,
+    _set_hops,
+) = (DataBurst.__dict__[f.name].__set__ for f in dataclasses.fields(DataBurst))
+
+
+def _unchecked(
+    flow_id: int,
+    first_seq: int,
+    count: int,
+    gen_time_s: float,
+    interval_s: float,
+    ttl_s: float,
+    hops: int,
+) -> DataBurst:
+    """A burst derived from a valid one (one hop further, or a part of it), built without
+    ``__post_init__``'s check, which such values pass by construction: every data burst
+    forwarded makes one, and the frozen dataclass's own constructor was a twentieth of a
+    routing run."""
+    b: DataBurst = _new(DataBurst)
+    _set_flow(b, flow_id)
+    _set_first(b, first_seq)
+    _set_count(b, count)
+    _set_gen(b, gen_time_s)
+    _set_interval(b, interval_s)
+    _set_ttl(b, ttl_s)
+    _set_hops(b, hops)
+    return b

@@ -27,6 +27,7 @@ from uav_agent.radio.ledger import DELIVERED, IN_FLIGHT, LINK, NO_ROUTE, QUEUE, 
 from uav_agent.radio.queue import TxQueue
 from uav_agent.radio.tdma import slots_per_frame
 from uav_agent.radio.traffic import CbrSource
+from uav_agent.values import fast_frozen_init
 
 logger = logging.getLogger(__name__)
 
@@ -85,6 +86,7 @@ class RadioParams:
         return slots_per_frame(self.mac_frame_s, self.channel_rate_mbps * 1e6, self.packet_bytes)
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class Transmission:
     """A unicast of ``burst`` from ``sender`` to ``next_hop`` (hops not yet incremented:

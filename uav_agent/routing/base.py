@@ -55,6 +55,7 @@ from uav_agent.mesh.hello import MaskAnnouncement, NeighbourEntry
 from uav_agent.mesh.neighbours import NeighbourTable
 from uav_agent.mobility.grid import Grid, Vec2
 from uav_agent.routing.metrics import PipeCostParams
+from uav_agent.values import fast_frozen_init
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,6 +115,7 @@ class RoutingParams:
         return self.net_traversal_time_s * 2.0**attempt
 
 
+@fast_frozen_init
 @dataclass(frozen=True, slots=True)
 class OwnState:
     """The node's own state: its autopilot's telemetry (the BS: fixed position, full energy),
