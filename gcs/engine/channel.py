@@ -144,12 +144,23 @@ class DataChannel:
             r2 = self.radius_m * self.radius_m
             bits = self.radio.packet_bytes * 8
             n = len(nodes)
+            # Python floats, not a numpy difference and dot per transmission (a fortieth of
+            # a routing run); the same two products and one sum, so the same test bit for bit.
+            east = positions[:, 0].tolist()
+            north = positions[:, 1].tolist()
             for k, share in zip(backlogged, shares.tolist(), strict=True):
                 sender = nodes[k]
+                ek, nk = east[k], north[k]
                 for tx in sender.data_serve(t, share):
                     j = tx.next_hop
-                    d = positions[k] - positions[j] if 0 <= j < n else None
-                    if d is not None and alive[j] and float(d @ d) <= r2:
+                    if (
+                        0 <= j < n
+                        and alive[j]
+                        and (
+                            (ek - east[j]) * (ek - east[j]) + (nk - north[j]) * (nk - north[j])
+                            <= r2
+                        )
+                    ):
                         sender.data_sent(t, tx)
                         self.tx_bits[k] += tx.burst.count * bits
                         arrivals.append((j, k, tx.burst))
