@@ -397,14 +397,16 @@ table_ops = st.lists(
 )
 
 
+@pytest.mark.parametrize("plans", [True, False])
 @settings(max_examples=300, deadline=None)
 @given(ops=table_ops)
 def test_kept_deadline_entries_and_views_match_a_fresh_scan(
+    plans: bool,
     ops: list[tuple[str, int, float, float, int | None, int]],
 ) -> None:
     """The table keeps its earliest deadline, entries and views between changes; whatever
     the order of calls and times, they equal a scan of a plain model of the entries."""
-    table = NeighbourTable(0)
+    table = NeighbourTable(0, plans_in_views=plans)
     grid = Grid()
     held: dict[int, tuple[Hello, float]] = {}  # id -> (Hello, heard at)
     best_seq, raised_at = 0, -math.inf
@@ -432,7 +434,7 @@ def test_kept_deadline_entries_and_views_match_a_fresh_scan(
         assert [(v.node_id, v.fix_time_s, v.hop_count) for v in views] == [
             (n, at, h.hop_count) for n, (h, at) in live
         ]
-        assert views == tuple(rec.to_view(grid) for rec in table.live(now))
+        assert views == tuple(rec.to_view(grid, plans=plans) for rec in table.live(now))
         routed = [
             (h.hop_count, n)
             for n, (h, _) in live
