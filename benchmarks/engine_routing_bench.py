@@ -16,6 +16,8 @@ import os
 import time
 from pathlib import Path
 
+from bench_overrides import add_set_option  # this script's own folder
+
 from gcs.engine import SwarmEngine
 from uav_agent.config import load_scenario
 
@@ -32,14 +34,7 @@ def main() -> None:
     p.add_argument("--rate", type=float, default=3.5, help="Mbit/s per flow")
     p.add_argument("--duration", type=float, default=3000.0)
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a scenario override after the benchmark's own (repeatable), e.g. to run the "
-        "same work as an older version: --set mobility.connectivity=one-hop",
-    )
+    add_set_option(p)
     args = p.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
