@@ -518,19 +518,9 @@ class NeighbourTable:
         """Live neighbours as the mobility models take them (one grid per table); without
         their plans unless the table was made with ``plans_in_views``."""
         live = self.live(now)
-        if not self.plans_in_views:
-            if live is not self._views_for:
-                view_of = self._view_of
-                views = []
-                for r in live:
-                    v = view_of.get(r.hello.node_id)
-                    if v is None:
-                        v = view_of[r.hello.node_id] = r.to_view(grid, plans=False)
-                    views.append(v)
-                self._views = tuple(views)
-                self._views_for = live
-            return self._views
-        floor = self.planned_seq_floor(now)
+        plans = self.plans_in_views
+        # Without plans the floor shows nowhere: it stays put, and no view goes stale by it.
+        floor = self.planned_seq_floor(now) if plans else self._views_floor
         floor_moved = floor != self._views_floor
         if floor_moved:
             self._views_floor = floor
@@ -550,7 +540,7 @@ class NeighbourTable:
                     if v.planned_hop_count != shown:
                         v = None
                 if v is None:
-                    v = view_of[node_id] = r.to_view(grid, own_id, floor)
+                    v = view_of[node_id] = r.to_view(grid, own_id, floor, plans=plans)
                 views.append(v)
             self._views = tuple(views)
             self._views_for = live
