@@ -39,22 +39,7 @@ def fast_frozen_init(cls: type[_T]) -> type[_T]:
         raise TypeError(f"{cls.__name__}: fast_frozen_init needs a frozen, slotted dataclass")
     if hasattr(cls, "__post_init__"):
         raise TypeError(f"{cls.__name__}: fast_frozen_init does not run __post_init__")
-    namespace: dict[str, Any] = {}
-    args, body = ["self"], []
-    for k, f in enumerate(dataclasses.fields(cls)):
-        if not f.init or f.default_factory is not dataclasses.MISSING:
-            raise TypeError(f"{cls.__name__}.{f.name}: fast_frozen_init takes plain fields")
-        slot = cls.__dict__.get(f.name)
-        if not inspect.ismemberdescriptor(slot):  # e.g. a field inherited from a base
-            raise TypeError(f"{cls.__name__}.{f.name}: fast_frozen_init needs its own slot")
-        setter: Callable[[Any, Any], None] = slot.__set__
-        namespace[f"_set{k}"] = setter
-        if f.default is dataclasses.MISSING:
-            args.append(f.name)
-        else:
-            namespace[f"_default{k}"] = f.default
-            args.append(f"{f.name}=_default{k}")
-        body.append(f"    _set{k}(self, {f.name})")
+    namespace, args, body = _slot_stores(cls, "fast_frozen_init")
     # Generated source, as dataclasses itself does: a signature cannot be built otherwise
     # without *args/**kwargs, which would cost more than the stores saved.
     source = f"def __init__({', '.join(args)}):\n" + ("\n".join(body) or "    pass") + "\n"
@@ -69,3 +54,50 @@ def fast_frozen_init(cls: type[_T]) -> type[_T]:
         raise TypeError(f"{cls.__name__}: fast_frozen_init cannot reproduce its __init__")
     setattr(cls, "__init__", init)  # noqa: B010 - mypy rejects assigning to a method
     return cls
+
+
+def unchecked_builder(cls: type[_T]) -> Callable[..., _T]:
+    """A function that builds a frozen, slotted dataclass ``cls`` from its fields in order,
+    positionally, storing them as :func:`fast_frozen_init` does but without running
+    ``cls.__post_init__``: for values derived from an instance that passed it (a part of
+    one, the same one a step further), which pass it by construction. Every other call
+    goes through the class, check and all."""
+    params = getattr(cls, "__dataclass_params__", None)
+    if params is None or not params.frozen or "__slots__" not in cls.__dict__:
+        raise TypeError(f"{cls.__name__}: unchecked_builder needs a frozen, slotted dataclass")
+    namespace, args, body = _slot_stores(cls, "unchecked_builder")
+    namespace["_new"] = object.__new__
+    namespace["_cls"] = cls
+    source = (
+        f"def build({', '.join(args[1:])}):\n    self = _new(_cls)\n"
+        + "".join(line + "\n" for line in body)
+        + "    return self\n"
+    )
+    exec(source, namespace)  # source built from field names only
+    build: Callable[..., _T] = namespace["build"]
+    build.__qualname__ = f"{cls.__qualname__} (unchecked)"
+    build.__module__ = cls.__module__
+    return build
+
+
+def _slot_stores(cls: type, who: str) -> tuple[dict[str, Any], list[str], list[str]]:
+    """For generated constructors of ``cls``: the namespace (each field's slot setter and
+    default), the parameter list (``self`` first) and one store line per field. Raises
+    TypeError for anything but plain fields in slots of ``cls`` itself."""
+    namespace: dict[str, Any] = {}
+    args, body = ["self"], []
+    for k, f in enumerate(dataclasses.fields(cls)):
+        if not f.init or f.default_factory is not dataclasses.MISSING:
+            raise TypeError(f"{cls.__name__}.{f.name}: {who} takes plain fields")
+        slot = cls.__dict__.get(f.name)
+        if not inspect.ismemberdescriptor(slot):  # e.g. a field inherited from a base
+            raise TypeError(f"{cls.__name__}.{f.name}: {who} needs its own slot")
+        setter: Callable[[Any, Any], None] = slot.__set__
+        namespace[f"_set{k}"] = setter
+        if f.default is dataclasses.MISSING:
+            args.append(f.name)
+        else:
+            namespace[f"_default{k}"] = f.default
+            args.append(f"{f.name}=_default{k}")
+        body.append(f"    _set{k}(self, {f.name})")
+    return namespace, args, body

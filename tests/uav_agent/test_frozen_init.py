@@ -25,7 +25,7 @@ from uav_agent.radio.burst import DataBurst
 from uav_agent.radio.layer import Transmission
 from uav_agent.routing.base import OwnState as RoutingOwnState
 from uav_agent.routing.table import RouteEntry
-from uav_agent.values import fast_frozen_init
+from uav_agent.values import fast_frozen_init, unchecked_builder
 
 _HELLO = Hello(3, 1.5, (10.0, 20.0), (1.0, -2.0), (4, 5), tuple(range(25)), 2, 80.0, 1)
 _ENTRY = NeighbourEntry(9, 12.5, 55.0, 2, True)
@@ -225,3 +225,29 @@ def test_refuses_what_it_cannot_build_the_same() -> None:
         class WithInitVar:
             a: int
             b: dataclasses.InitVar[int]
+
+
+def test_unchecked_builder_stores_the_fields_and_skips_only_the_check() -> None:
+    @dataclass(frozen=True, slots=True)
+    class Checked:
+        a: int
+        b: float = 2.5
+
+        def __post_init__(self) -> None:
+            if self.a < 0:
+                raise ValueError("a < 0")
+
+    build = unchecked_builder(Checked)
+    assert build(3) == Checked(3) and build(3, 1.0) == Checked(3, 1.0)
+    assert build(-1).a == -1  # the check is what it leaves out
+    with pytest.raises(ValueError):
+        Checked(-1)  # the class itself still checks
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        build(1).a = 2  # type: ignore[misc]
+
+    @dataclass
+    class Mutable:
+        a: int
+
+    with pytest.raises(TypeError, match="frozen, slotted"):
+        unchecked_builder(Mutable)

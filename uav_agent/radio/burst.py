@@ -8,9 +8,10 @@ Splitting a burst (:meth:`split`) never creates or loses a packet, so counts are
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
+
+from uav_agent.values import unchecked_builder
 
 
 @dataclass(frozen=True, slots=True)
@@ -155,37 +156,8 @@ class DataBurst:
         )
 
 
-_new = object.__new__
-(
-    _set_flow,
-    _set_first,
-    _set_count,
-    _set_gen,
-    _set_interval,
-    _set_ttl,
-    _set_hops,
-) = (DataBurst.__dict__[f.name].__set__ for f in dataclasses.fields(DataBurst))
-
-
-def _unchecked(
-    flow_id: int,
-    first_seq: int,
-    count: int,
-    gen_time_s: float,
-    interval_s: float,
-    ttl_s: float,
-    hops: int,
-) -> DataBurst:
-    """A burst derived from a valid one (one hop further, or a part of it), built without
-    ``__post_init__``'s check, which such values pass by construction: every data burst
-    forwarded makes one, and the frozen dataclass's own constructor was a twentieth of a
-    routing run."""
-    b: DataBurst = _new(DataBurst)
-    _set_flow(b, flow_id)
-    _set_first(b, first_seq)
-    _set_count(b, count)
-    _set_gen(b, gen_time_s)
-    _set_interval(b, interval_s)
-    _set_ttl(b, ttl_s)
-    _set_hops(b, hops)
-    return b
+_unchecked = unchecked_builder(DataBurst)
+"""A burst derived from a valid one (one hop further, a part of it, two joined), built
+without ``__post_init__``'s check, which such values pass by construction: every data
+burst forwarded makes one, and the frozen dataclass's own constructor was a twentieth of a
+routing run."""
