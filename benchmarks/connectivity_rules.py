@@ -1,10 +1,10 @@
-"""BS-CAP's three BS-connectivity rules side by side: the fidelity table of docs/bscap.md.
+"""BS-CAP's BS-connectivity rules side by side: the fidelity table of docs/bscap.md.
 
 For each swarm (30 UAVs at 20 m/s, 50 at 20 m/s, 30 at 40 m/s; BS-CAP, beta 1.5, no
-targets, the paper's 1000-3000 s window) and each rule (oracle, distributed, one-hop), runs
-``gcs simulate`` over the seeds and prints one markdown row: mean and 95 % CI of Cv, F, the
-node degree, the share of UAV-time BS-connected, the components and the time to 90 %
-coverage. The published simulator's figures for the first swarm are 84.4 % BS-connected,
+targets, the paper's 1000-3000 s window) and each rule (oracle, distributed, gossip,
+one-hop), runs ``gcs simulate`` over the seeds and prints one markdown row: mean and 95 % CI
+of Cv, F, the node degree, the share of UAV-time BS-connected, the components and the time
+to 90 % coverage. The published simulator's figures for the first swarm are 84.4 % BS-connected,
 1.91 components, degree 3.49, Cv 92.6 %, F 0.682.
 
     python benchmarks/connectivity_rules.py --seeds 5 --jobs 2 --out results/connectivity
@@ -24,7 +24,7 @@ SWARMS = {
     "50 UAVs, 20 m/s": (50, 20.0),
     "30 UAVs, 40 m/s": (30, 40.0),
 }
-RULES = ("oracle", "distributed", "one-hop")
+RULES = ("oracle", "distributed", "gossip", "one-hop")
 METRICS = (
     ("coverage", "Cv %", 1),
     ("fairness", "F", 3),

@@ -159,9 +159,10 @@ mobility:
   return_to_bs_without_route: false  # [-] true or false
   # BS-CAP's BS-connectivity rule: oracle = the published rule on the global graph of every
   # UAV's next waypoint (ground truth, a simulation device; the paper's numbers come from it),
-  # distributed = planned hop counts from the UAV's own Hellos, one-hop = the earlier local
-  # rule.
-  connectivity: distributed  # [-] one of oracle, distributed, one-hop
+  # distributed = planned hop counts from the UAV's own Hellos, gossip = the published test on
+  # the next waypoints the UAV has heard of (relayed planned-points shares), one-hop = the
+  # earlier local rule.
+  connectivity: distributed  # [-] one of oracle, distributed, gossip, one-hop
   # Distributed rule: a candidate counts as BS-connected within this fraction of R of a counted
   # planned point (its Hello-borne knowledge is up to a Hello old; < 1 keeps a margin for what
   # moved since). 0.92 came closest to the oracle (docs/bscap.md).

@@ -13,7 +13,13 @@ Definitions, units and the window: docs/results.md.
 
 from gcs.metrics.connectivity import ConnectivitySnapshot, connectivity_snapshot
 from gcs.metrics.coverage import jain_index
-from gcs.metrics.names import CONTROL_PACKET_TYPES, ROUTING_METRICS, SWARM_METRICS, MetricInfo
+from gcs.metrics.names import (
+    CONTROL_PACKET_TYPES,
+    OTHER_CONTROL_TYPES,
+    ROUTING_METRICS,
+    SWARM_METRICS,
+    MetricInfo,
+)
 from gcs.metrics.recorder import SwarmMetricsRecorder
 from gcs.metrics.result import SeedMetrics, TargetFinding
 from gcs.metrics.routing import (
@@ -28,6 +34,7 @@ from gcs.metrics.window import MetricWindow
 __all__ = [
     "CONTROL_PACKET_TYPES",
     "FLOW_ROW_FIELDS",
+    "OTHER_CONTROL_TYPES",
     "ROUTING_METRICS",
     "SWARM_METRICS",
     "ConnectivitySnapshot",

@@ -22,6 +22,7 @@ __all__ = [
     "FAIRNESS",
     "FLOWS",
     "NODE_DEGREE",
+    "OTHER_CONTROL_TYPES",
     "OTHER_PACKET_TYPE",
     "PDR",
     "RELAYS_MEAN",
@@ -80,6 +81,12 @@ CONTROL_PACKET_TYPES: tuple[str, ...] = (
 """The control packet types (every mesh packet type but data), each with its own
 ``control_overhead_<type>`` metric, 0 if never sent: every seed has the same metric names,
 which the summary over seeds needs."""
+
+OTHER_CONTROL_TYPES: tuple[str, ...] = ("planned_points",)
+"""Control packet types counted under ``control_overhead_other`` rather than a name of their
+own: types added after :data:`CONTROL_PACKET_TYPES` was fixed for version 0.4.0 (a new metric
+name would make one version's runs unmergeable in a sweep's table). Today the gossip rule's
+planned-points shares."""
 
 OTHER_PACKET_TYPE = "other"
 """Bytes of any type outside :data:`CONTROL_PACKET_TYPES` go to ``control_overhead_other``."""

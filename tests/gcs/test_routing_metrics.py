@@ -11,6 +11,7 @@ import pytest
 
 from gcs.metrics import (
     CONTROL_PACKET_TYPES,
+    OTHER_CONTROL_TYPES,
     ROUTING_METRICS,
     SWARM_METRICS,
     FlowRow,
@@ -171,7 +172,9 @@ def test_control_overhead_total_and_per_type() -> None:
 
 def test_control_types_are_the_mesh_packet_types_but_data() -> None:
     data = {PacketType.DATA, PacketType.DATA_BURST}
-    assert set(CONTROL_PACKET_TYPES) == {t.name.lower() for t in PacketType if t not in data}
+    named = {t.name.lower() for t in PacketType if t not in data}
+    assert set(CONTROL_PACKET_TYPES) | set(OTHER_CONTROL_TYPES) == named
+    assert not set(CONTROL_PACKET_TYPES) & set(OTHER_CONTROL_TYPES)
 
 
 def test_a_run_stopped_early_counts_the_part_it_reached() -> None:

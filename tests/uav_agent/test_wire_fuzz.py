@@ -20,6 +20,7 @@ from uav_agent.mesh.data_burst import DataBurstPacket
 from uav_agent.mesh.hello import Hello, MaskAnnouncement, NeighbourEntry
 from uav_agent.mesh.packet_types import HEADER_SIZE, PacketType, WireFormatError, frame, peek_type
 from uav_agent.mesh.pheromone_map import PheromoneMapShare, WidePheromoneMapShare
+from uav_agent.mesh.planned_points import PlannedPoint, PlannedPointsShare
 from uav_agent.mesh.routing_packets import (
     CONTROL_DECODERS,
     DataHeader,
@@ -42,6 +43,7 @@ DECODERS: dict[PacketType, Any] = {
     PacketType.DATA: DataHeader,
     PacketType.ACK: LinkAck,
     PacketType.DATA_BURST: DataBurstPacket,
+    PacketType.PLANNED_POINTS: PlannedPointsShare,
 }
 TYPES = sorted(DECODERS)
 TYPE_IDS = [t.name for t in TYPES]
@@ -90,6 +92,7 @@ _EXTRA: list[Any] = [
     LinkAck(0xFFFF, 0xFFFFFFFF),
     DataBurstPacket(0, 0, 0, 0, 0, 1, 0.0, 0.0, 0.001, 0, 1),
     DataBurstPacket(1, 2, 3, 4, 0xFFFFFFFF, 1, 4294967.295, 4294.967295, 65.535, 255, 0xFFFF),
+    PlannedPointsShare(0xFFFF, (PlannedPoint(0, (0, 0), 0), PlannedPoint(0xFFFF, (254, 254), 255))),
 ]
 
 

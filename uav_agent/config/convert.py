@@ -192,7 +192,7 @@ def _optional_inner(hint: Any) -> Any:
 
 _REPLACED = {
     "mobility.oracle_connectivity": "replaced by mobility.connectivity "
-    "(oracle, distributed or one-hop; true was oracle, false one-hop)",
+    "(oracle, distributed, gossip or one-hop; true was oracle, false one-hop)",
     "mobility.concov_attract_fraction": "replaced by mobility.concov_cohesion_on_fraction "
     "(ConCov's cohesion now ramps from that fraction of R up to R)",
     "routing.discovery_timeout_s": "replaced by RFC 3561's timing: routing."

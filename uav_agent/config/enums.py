@@ -41,6 +41,9 @@ class BsConnectivity(StrEnum):
     (ground truth; a simulation device, not deployable). The paper's numbers come from it."""
     DISTRIBUTED = "distributed"
     """From the UAV's own Hellos: planned hop counts over announced next waypoints."""
+    GOSSIP = "gossip"
+    """The published candidate test on the UAV's own picture of every next waypoint, built
+    from Hellos and the planned-points shares its neighbours relay (ages bounded)."""
     ONE_HOP = "one-hop"
     """The earlier local rule: within R of the BS or of a routed neighbour's next waypoint."""
 

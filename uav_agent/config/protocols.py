@@ -177,7 +177,8 @@ class MobilityConfig:
             "BS-CAP's BS-connectivity rule: oracle = the published rule on the global graph of "
             "every UAV's next waypoint (ground truth, a simulation device; the paper's numbers "
             "come from it), distributed = planned hop counts from the UAV's own Hellos, "
-            "one-hop = the earlier local rule.",
+            "gossip = the published test on the next waypoints the UAV has heard of "
+            "(relayed planned-points shares), one-hop = the earlier local rule.",
         ),
     ] = BsConnectivity.DISTRIBUTED
     planned_range_fraction: Annotated[

@@ -24,7 +24,7 @@ from uav_agent.mesh.neighbours import NO_PLANNED_ROUTE, PlannedRoute
 from uav_agent.mobility.grid import Cell, Vec2
 from uav_agent.mobility.mask import MaskOrientation, combine_masks
 from uav_agent.mobility.pheromone import BoolGrid
-from uav_agent.mobility.records import OracleView, OwnState, Reason
+from uav_agent.mobility.records import OracleView, OwnState, PlannedView, Reason
 from uav_agent.mobility.registry import MobilityModel, create_mobility_model
 from uav_agent.routing.base import OwnState as RoutingOwnState
 from uav_agent.routing.base import RoutingScheme
@@ -143,6 +143,16 @@ class UavAgent(MeshNode):
     def _own_cell(self) -> Cell | None:
         return self.cell
 
+    def _planned_cell(self) -> Cell | None:
+        return self._announced_cell()
+
+    def _planned_view(self, now: float) -> PlannedView | None:
+        """The gossip rule's picture of every other UAV's next waypoint (cell centres)."""
+        if self.planned_map is None:
+            return None
+        centre = self.params.grid.cell_centre
+        return PlannedView({n: centre(*c) for n, c in self.planned_map.cells(now).items()})
+
     def _control(self, now: float) -> None:
         tel = self.telemetry
         if tel is None or self.role is Role.TARGET or self.role is Role.HOME:
@@ -163,6 +173,7 @@ class UavAgent(MeshNode):
             self.rng,
             mask=self._heard_masks(now),
             oracle=self.oracle,
+            planned=self._planned_view(now),
         )
         if decision.reason == Reason.KEEP and self.waypoint is not None:
             return

@@ -21,6 +21,7 @@ from uav_agent.mesh.packet_types import (
     peek_type,
 )
 from uav_agent.mesh.pheromone_map import PheromoneMapShare, WidePheromoneMapShare
+from uav_agent.mesh.planned_points import PlannedPointsShare
 from uav_agent.mesh.routing_packets import CONTROL_DECODERS, ControlPacket
 from uav_agent.mobility.pheromone import (
     FloatGrid,
@@ -52,12 +53,17 @@ def _decode_wide_map(data: bytes) -> WidePheromoneMapShare:
 
 
 @lru_cache(maxsize=256)
+def _decode_planned(data: bytes) -> PlannedPointsShare:
+    return PlannedPointsShare.decode(data)
+
+
+@lru_cache(maxsize=256)
 def _decode_control(data: bytes, kind: PacketType) -> ControlPacket:
     return CONTROL_DECODERS[kind].decode(data)
 
 
 MapShare = PheromoneMapShare | WidePheromoneMapShare
-MeshPacket = Hello | MapShare | ControlPacket
+MeshPacket = Hello | MapShare | PlannedPointsShare | ControlPacket
 
 _MAP_VALUES_KEPT = 8
 _map_values_memo: list[tuple[MapShare, FloatGrid]] = []
@@ -92,6 +98,8 @@ def read_frame(data: bytes, counters: Counter[str], who: str) -> MeshPacket | No
             return _decode_map(bytes(data))
         if kind == PacketType.PHEROMONE_MAP_WIDE:
             return _decode_wide_map(bytes(data))
+        if kind == PacketType.PLANNED_POINTS:
+            return _decode_planned(bytes(data))
         if kind in CONTROL_DECODERS:
             return _decode_control(bytes(data), PacketType(kind))
         peek_type(data)  # a bad header raises here: malformed, not merely ignored

@@ -26,6 +26,8 @@ from uav_agent.core.params import AgentParams
 from uav_agent.mesh.hello import Hello
 from uav_agent.mesh.neighbours import NeighbourTable, hello_interval
 from uav_agent.mesh.pheromone_map import PheromoneMapShare, WidePheromoneMapShare
+from uav_agent.mesh.planned_map import PlannedMap
+from uav_agent.mesh.planned_points import PlannedPointsShare
 from uav_agent.mobility.grid import Cell
 from uav_agent.mobility.pheromone import PheromoneMap
 from uav_agent.radio.burst import DataBurst
@@ -59,6 +61,10 @@ class MeshNode:
             params=params.neighbours,
             plans_in_views=params.reads_planned_views,
         )
+        # BS-CAP's gossip rule: what this node has heard of every UAV's next waypoint.
+        self.planned_map: PlannedMap | None = (
+            PlannedMap(node_id, params.planned_map_max_age_s) if params.gossips_plans else None
+        )
         self.counters: Counter[str] = Counter()
         self._who = who
         start = params.start_time_s
@@ -68,6 +74,9 @@ class MeshNode:
         # A triggered Hello (between periodic ones) is due at this time; inf: none pending.
         self._triggered_hello = math.inf
         self._last_hello_at = -math.inf
+        # A planned-points share passing news on between periodic ones (inf: none pending).
+        self._triggered_share = math.inf
+        self._last_share_at = -math.inf
         self._frames: list[Frame] = []
         self._records: list[Record] = []
         self._source = False
@@ -107,9 +116,16 @@ class MeshNode:
             self.counters["hellos_in"] += 1
             self.neighbours.on_hello(packet, now)
             merge_heard(self.pheromone, packet, self.params.whole_map_merge, self.counters)
+            if self.planned_map is not None and self.planned_map.on_hello(now, packet):
+                self._trigger_share(now)
         elif isinstance(packet, (PheromoneMapShare, WidePheromoneMapShare)):
             if packet.node_id != self.node_id:
                 merge_heard(self.pheromone, packet, self.params.whole_map_merge, self.counters)
+        elif isinstance(packet, PlannedPointsShare):
+            if self.planned_map is None:
+                self.counters["planned_shares_ignored"] += 1
+            elif packet.node_id != self.node_id and self.planned_map.on_share(now, packet):
+                self._trigger_share(now)
         else:
             self.counters["control_in"] += 1
             self.routing.on_packet(now, sender, packet)
@@ -181,6 +197,7 @@ class MeshNode:
             self._next_pheromone,
             self._next_hello,
             self._triggered_hello,
+            self._triggered_share,
             self.routing.get_timer(),
         )
 
@@ -211,9 +228,32 @@ class MeshNode:
                     self._frames.append(
                         Frame(map_share(self.node_id, now, self.pheromone, p.map_share_bits))
                     )
+                # So does the planned-points share: a plan's change reaches the neighbours in
+                # the triggered Hello itself, and the share relays it on at the next period.
+                if periodic and self.planned_map is not None:
+                    self._send_share(now)
             self._triggered_hello = math.inf
             if periodic:
                 self._next_hello = now + hello_interval(self.rng, p.neighbours)
+        if now + 1e-9 >= self._triggered_share:
+            self._send_share(now)
+            self.counters["planned_shares_triggered"] += 1
+
+    def _send_share(self, now: float) -> None:
+        """Send the planned-points share (it carries whatever news was pending)."""
+        assert self.planned_map is not None
+        self._frames.append(Frame(self.planned_map.share(now, self._planned_cell()).encode()))
+        self.counters["planned_shares_out"] += 1
+        self._last_share_at = now
+        self._triggered_share = math.inf
+
+    def _trigger_share(self, now: float) -> None:
+        """Pass news of a plan on before the next periodic share, no sooner than
+        ``triggered_gap_s`` after the previous share; a pending one stands."""
+        gap = self.params.neighbours.triggered_gap_s
+        if gap <= 0 or self._triggered_share != math.inf:
+            return
+        self._triggered_share = max(now, self._last_share_at + gap)
 
     def _can_trigger_hello(self) -> bool:
         """Whether :meth:`_trigger_hello` would ask for a Hello now: triggered Hellos are on
@@ -238,6 +278,10 @@ class MeshNode:
     def _make_hello(self, now: float) -> Hello | None:
         """This node's Hello now, or None when it has nothing to say yet."""
         raise NotImplementedError
+
+    def _planned_cell(self) -> Cell | None:
+        """The next-waypoint cell this node announces (None: the BS, or no plan yet)."""
+        return None
 
     # --- outputs ----------------------------------------------------------------------------
 

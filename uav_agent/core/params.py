@@ -22,6 +22,11 @@ from uav_agent.routing.base import RoutingParams
 from uav_agent.routing.metrics import PipeCostParams
 from uav_agent.routing.relay import RelayParams
 
+PLANNED_MAP_MAX_AGE_PERIODS = 3.0
+"""The gossip rule's planned map forgets a report this many Hello periods old (6 s at 2 s):
+shorter, a UAV forgets the far side of its own swarm; longer, it counts UAVs that have left
+(docs/bscap.md, "Where the distributed rule's answers differ")."""
+
 
 @dataclass(frozen=True, slots=True)
 class AgentParams:
@@ -71,6 +76,19 @@ class AgentParams:
         two-hop planned points) from its views: only BS-CAP's distributed rule does."""
         m = self.mobility_params
         return isinstance(m, BscapParams) and m.connectivity is BsConnectivity.DISTRIBUTED
+
+    @property
+    def gossips_plans(self) -> bool:
+        """Whether nodes keep and share a planned map (planned-points shares): under BS-CAP's
+        gossip rule only. The BS takes part too, as a relay of the reports."""
+        m = self.mobility_params
+        return isinstance(m, BscapParams) and m.connectivity is BsConnectivity.GOSSIP
+
+    @property
+    def planned_map_max_age_s(self) -> float:
+        """How long a report in the planned map stands: ``PLANNED_MAP_MAX_AGE_PERIODS`` Hello
+        periods (a report is refreshed by every periodic share, one period per hop at most)."""
+        return PLANNED_MAP_MAX_AGE_PERIODS * self.neighbours.hello_period_s
 
     @property
     def oracle_connectivity(self) -> bool:

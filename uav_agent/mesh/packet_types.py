@@ -56,6 +56,7 @@ class PacketType(IntEnum):
     ROUTE_SETUP = 9
     DATA_BURST = 10
     PHEROMONE_MAP_WIDE = 11
+    PLANNED_POINTS = 12
 
 
 @fast_frozen_init

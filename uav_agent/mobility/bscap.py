@@ -26,6 +26,8 @@ Per call (the agent core calls every control step), in this order:
   Hellos' route lingers for a route timeout and steers it back; docs/bscap.md).
 * ``distributed``: within R of the BS or of the next waypoint of a neighbour whose planned
   route counts (planned hop counts over announced next waypoints, from Hellos).
+* ``gossip``: the published test on the UAV's own picture of every next waypoint, built
+  from Hellos and the planned-points shares its neighbours relay (reports of bounded age).
 * ``one-hop``: within R of the BS or of the next waypoint of a neighbour with a route now.
 
 Ties are broken with the caller's ``numpy.random.Generator``, which is drawn from only when
@@ -57,6 +59,7 @@ from uav_agent.mobility.records import (
     NeighbourView,
     OracleView,
     OwnState,
+    PlannedView,
     Reason,
     waypoint_reached,
 )
@@ -244,6 +247,7 @@ def select_waypoint(
     *,
     mask: BoolGrid | None = None,
     oracle: OracleView | None = None,
+    planned: PlannedView | None = None,
 ) -> Decision:
     """One BS-CAP decision (see the module docstring for the rule order).
 
@@ -256,9 +260,10 @@ def select_waypoint(
         params: the parameters.
         mask: TC-Pipe mask (True = pheromone treated as 0 for scoring), or None.
         oracle: every UAV's true next waypoint; required by the oracle rule.
+        planned: the UAV's own picture of the next waypoints; required by the gossip rule.
     """
     return _select_waypoint(
-        now, own, neighbours, pheromone, rng, params, params.avoidance, mask, oracle
+        now, own, neighbours, pheromone, rng, params, params.avoidance, mask, oracle, planned
     )
 
 
@@ -272,6 +277,7 @@ def _select_waypoint(
     avoidance: AvoidanceParams,
     mask: BoolGrid | None,
     oracle: OracleView | None,
+    planned: PlannedView | None = None,
 ) -> Decision:
     """:func:`select_waypoint` with ``params.avoidance`` passed in (a model keeps it)."""
     if params.oracle_connectivity and oracle is None:
@@ -296,7 +302,15 @@ def _select_waypoint(
     ):
         return Decision(wp, Reason.KEEP)
     return choose_forward_candidate(
-        own, _own_cell(grid, own), others, pheromone, rng, params, mask=mask, oracle=oracle
+        own,
+        _own_cell(grid, own),
+        others,
+        pheromone,
+        rng,
+        params,
+        mask=mask,
+        oracle=oracle,
+        planned=planned,
     )
 
 
@@ -315,6 +329,7 @@ def choose_forward_candidate(
     *,
     mask: BoolGrid | None = None,
     oracle: OracleView | None = None,
+    planned: PlannedView | None = None,
 ) -> Decision:
     """Score the five forward candidates from ``cell`` and pick one (step 5 of the rules).
 
@@ -342,15 +357,17 @@ def choose_forward_candidate(
     p = pheromone.smoothed_at(cells, mask)
     rule = params.connectivity
     connected: list[bool]
-    if rule is BsConnectivity.ORACLE:
-        if oracle is None:
-            raise ValueError("choose_forward_candidate: oracle_connectivity needs an OracleView")
+    if rule is BsConnectivity.ORACLE or rule is BsConnectivity.GOSSIP:
+        view: OracleView | PlannedView | None = oracle if rule is BsConnectivity.ORACLE else planned
+        if view is None:
+            raise ValueError(f"choose_forward_candidate: the {rule} rule needs its view")
         # The published rule reads every UAV's next waypoint and the BS, from everybody's
-        # last Hello (the authors' channel is global): degree on the same global view.
+        # last Hello (the authors' channel is global): degree on the same global view. The
+        # gossip rule asks the same of what the UAV has heard.
         deg, connected = oracle_degree_and_bs_connected(
             points,
             own.node_id,
-            oracle,
+            view,
             params.bs_position,
             params.radio_range_m,
             params.degree_full_weight_fraction,
@@ -446,10 +463,11 @@ class BscapModel:
         *,
         mask: BoolGrid | None = None,
         oracle: OracleView | None = None,
+        planned: PlannedView | None = None,
     ) -> Decision:
         params = self.params
         if params is not self._avoidance_of:
             self._avoidance_of, self._avoidance = params, params.avoidance
         return _select_waypoint(
-            now, own, neighbours, pheromone, rng, params, self._avoidance, mask, oracle
+            now, own, neighbours, pheromone, rng, params, self._avoidance, mask, oracle, planned
         )

@@ -62,7 +62,14 @@ from uav_agent.mobility.collision import AvoidanceParams, avoidance_decision
 from uav_agent.mobility.grid import Grid, Vec2
 from uav_agent.mobility.link_lifetime import link_lifetime
 from uav_agent.mobility.pheromone import BoolGrid, PheromoneMap
-from uav_agent.mobility.records import Decision, NeighbourView, OracleView, OwnState, Reason
+from uav_agent.mobility.records import (
+    Decision,
+    NeighbourView,
+    OracleView,
+    OwnState,
+    PlannedView,
+    Reason,
+)
 
 __all__ = [
     "ConcovModel",
@@ -360,6 +367,7 @@ class ConcovModel:
         *,
         mask: BoolGrid | None = None,
         oracle: OracleView | None = None,
+        planned: PlannedView | None = None,
     ) -> Decision:
         p = self.params
         others, avoid = avoidance_decision(now, own, neighbours, p.avoidance)

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_agent.mobility.grid import Vec2
-from uav_agent.mobility.records import NeighbourView, OracleView
+from uav_agent.mobility.records import NeighbourView, OracleView, PlannedView
 
 
 def _points(points: Sequence[Vec2]) -> NDArray[np.float64]:
@@ -147,7 +147,7 @@ def degree_and_local_bs_connected(
     return deg, connected
 
 
-def _oracle_others(oracle: OracleView, own_id: int) -> list[Vec2]:
+def _oracle_others(oracle: OracleView | PlannedView, own_id: int) -> list[Vec2]:
     """Every other UAV's next waypoint, in node order (the deciding UAV's own is left out)."""
     return [p for node, p in sorted(oracle.next_waypoints.items()) if node != own_id]
 
@@ -165,7 +165,7 @@ def _in_bs_component(
 def oracle_bs_connected(
     candidates: Sequence[Vec2],
     own_id: int,
-    oracle: OracleView,
+    oracle: OracleView | PlannedView,
     bs_position: Vec2,
     radio_range_m: float,
 ) -> NDArray[np.bool_]:
@@ -181,7 +181,7 @@ def oracle_bs_connected(
 def oracle_degree_and_bs_connected(
     candidates: Sequence[Vec2],
     own_id: int,
-    oracle: OracleView,
+    oracle: OracleView | PlannedView,
     bs_position: Vec2,
     radio_range_m: float,
     full_fraction: float = 0.6,

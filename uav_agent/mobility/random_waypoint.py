@@ -18,6 +18,7 @@ from uav_agent.mobility.records import (
     NeighbourView,
     OracleView,
     OwnState,
+    PlannedView,
     Reason,
     waypoint_reached,
 )
@@ -78,6 +79,7 @@ class RandomWaypointModel:
         *,
         mask: BoolGrid | None = None,
         oracle: OracleView | None = None,
+        planned: PlannedView | None = None,
     ) -> Decision:
         _, avoid = avoidance_decision(now, own, neighbours, self.params.avoidance)
         if avoid is not None:

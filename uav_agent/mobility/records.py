@@ -103,6 +103,20 @@ class OracleView:
     next_waypoints: Mapping[int, Vec2]
 
 
+@dataclass(frozen=True, slots=True)
+class PlannedView:
+    """What the *gossip* BS-connectivity rule knows: the next waypoints this UAV has heard
+    of, from Hellos and relayed planned-points shares, none older than the map's age limit
+    (:class:`uav_agent.mesh.planned_map.PlannedMap`). Its own knowledge, unlike
+    :class:`OracleView`.
+
+    Attributes:
+        next_waypoints: the other UAVs' next waypoints (cell centres) by node id.
+    """
+
+    next_waypoints: Mapping[int, Vec2]
+
+
 class Reason(StrEnum):
     """Why a waypoint was chosen (logged with every decision)."""
 

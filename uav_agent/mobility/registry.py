@@ -23,7 +23,7 @@ from uav_agent.mobility.bscap import BscapModel, BscapParams
 from uav_agent.mobility.concov import ConcovModel, ConcovParams
 from uav_agent.mobility.pheromone import BoolGrid, PheromoneMap
 from uav_agent.mobility.random_waypoint import RandomWaypointModel, RandomWaypointParams
-from uav_agent.mobility.records import Decision, NeighbourView, OracleView, OwnState
+from uav_agent.mobility.records import Decision, NeighbourView, OracleView, OwnState, PlannedView
 
 
 class MobilityModel(Protocol):
@@ -44,6 +44,7 @@ class MobilityModel(Protocol):
         *,
         mask: BoolGrid | None = None,
         oracle: OracleView | None = None,
+        planned: PlannedView | None = None,
     ) -> Decision:
         """Where to fly now.
 
@@ -55,6 +56,7 @@ class MobilityModel(Protocol):
             rng: the UAV's seeded generator; the only source of randomness.
             mask: TC-Pipe mask, True where pheromone counts as 0 for scoring.
             oracle: global next waypoints, for BS-CAP's oracle connectivity option only.
+            planned: the UAV's own picture of the next waypoints, for BS-CAP's gossip rule.
         """
         ...
 
