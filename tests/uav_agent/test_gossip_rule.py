@@ -99,16 +99,22 @@ def test_a_plan_reaches_a_uav_two_hops_away_through_the_shares() -> None:
     assert agents[2].counters["planned_shares_triggered"] > 0
 
 
-def test_only_the_gossip_rule_sends_or_keeps_shares() -> None:
-    a = UavAgent(1, _gossip_params(BsConnectivity.DISTRIBUTED), np.random.default_rng(1))
-    assert a.planned_map is None
+def _fly_alone(a: UavAgent, until: float) -> tuple[float, list[PacketType]]:
+    """Fly ``a`` north on its own until ``until``: the time it stopped, what it sent."""
     kinds = []
     t = 0.0
-    while t < 10.0:
+    while t < until:
         a.on_telemetry(t, Telemetry((3000.0, 1500.0 + 20 * t), (0.0, 20.0), 300.0, 80.0))
         a.handle_timer(t)
         kinds += [peek_type(f.data) for f in a.frames_to_send()]
         t = a.get_timer()
+    return t, kinds
+
+
+def test_only_the_gossip_rule_sends_or_keeps_shares() -> None:
+    a = UavAgent(1, _gossip_params(BsConnectivity.DISTRIBUTED), np.random.default_rng(1))
+    assert a.planned_map is None
+    t, kinds = _fly_alone(a, 10.0)
     assert PacketType.HELLO in kinds and PacketType.PLANNED_POINTS not in kinds
     a.on_frame(t, PlannedPointsShare(2, ()).encode(), 2)
     assert a.counters["planned_shares_ignored"] == 1
@@ -116,13 +122,7 @@ def test_only_the_gossip_rule_sends_or_keeps_shares() -> None:
 
 def test_a_gossiping_uav_sends_a_share_with_each_periodic_hello() -> None:
     a = UavAgent(1, _gossip_params(), np.random.default_rng(1))
-    kinds = []
-    t = 0.0
-    while t < 20.0:
-        a.on_telemetry(t, Telemetry((3000.0, 1500.0 + 20 * t), (0.0, 20.0), 300.0, 80.0))
-        a.handle_timer(t)
-        kinds += [peek_type(f.data) for f in a.frames_to_send()]
-        t = a.get_timer()
+    _, kinds = _fly_alone(a, 20.0)
     shares = kinds.count(PacketType.PLANNED_POINTS)
     periodic = a.counters["hellos_out"] - a.counters["hellos_triggered"]
     assert shares == periodic > 0

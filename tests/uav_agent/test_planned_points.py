@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.uav_agent.test_hello import MINIMAL
 from uav_agent.mesh.hello import Hello
 from uav_agent.mesh.packet_types import WireFormatError
 from uav_agent.mesh.planned_map import PlannedMap
@@ -98,18 +101,7 @@ def test_round_trip(entries: dict[int, tuple[int, int, int]], sender: int) -> No
 
 
 def _hello(node: int, cell: tuple[int, int] | None) -> Hello:
-    return Hello(
-        node_id=node,
-        send_time_s=0.0,
-        position=(0.0, 0.0),
-        velocity=(0.0, 0.0),
-        patch_centre_cell=(0, 0),
-        patch=(0,) * 25,
-        hop_count=None,
-        energy_pct=100.0,
-        il=0,
-        next_waypoint_cell=cell,
-    )
+    return replace(MINIMAL, node_id=node, next_waypoint_cell=cell)
 
 
 def test_the_youngest_report_of_each_node_wins() -> None:
