@@ -34,9 +34,7 @@ def fast_frozen_init(cls: type[_T]) -> type[_T]:
     ``init=False``, ``InitVar``, ``kw_only`` or ``__post_init__``): anything else raises
     TypeError at import time rather than silently building a different object.
     """
-    params = getattr(cls, "__dataclass_params__", None)
-    if params is None or not params.frozen or "__slots__" not in cls.__dict__:
-        raise TypeError(f"{cls.__name__}: fast_frozen_init needs a frozen, slotted dataclass")
+    _require_frozen_slotted(cls, "fast_frozen_init")
     if hasattr(cls, "__post_init__"):
         raise TypeError(f"{cls.__name__}: fast_frozen_init does not run __post_init__")
     namespace, args, body = _slot_stores(cls, "fast_frozen_init")
@@ -62,9 +60,7 @@ def unchecked_builder(cls: type[_T]) -> Callable[..., _T]:
     ``cls.__post_init__``: for values derived from an instance that passed it (a part of
     one, the same one a step further), which pass it by construction. Every other call
     goes through the class, check and all."""
-    params = getattr(cls, "__dataclass_params__", None)
-    if params is None or not params.frozen or "__slots__" not in cls.__dict__:
-        raise TypeError(f"{cls.__name__}: unchecked_builder needs a frozen, slotted dataclass")
+    _require_frozen_slotted(cls, "unchecked_builder")
     namespace, args, body = _slot_stores(cls, "unchecked_builder")
     namespace["_new"] = object.__new__
     namespace["_cls"] = cls
@@ -78,6 +74,12 @@ def unchecked_builder(cls: type[_T]) -> Callable[..., _T]:
     build.__qualname__ = f"{cls.__qualname__} (unchecked)"
     build.__module__ = cls.__module__
     return build
+
+
+def _require_frozen_slotted(cls: type, who: str) -> None:
+    params = getattr(cls, "__dataclass_params__", None)
+    if params is None or not params.frozen or "__slots__" not in cls.__dict__:
+        raise TypeError(f"{cls.__name__}: {who} needs a frozen, slotted dataclass")
 
 
 def _slot_stores(cls: type, who: str) -> tuple[dict[str, Any], list[str], list[str]]:

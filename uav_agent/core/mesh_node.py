@@ -24,7 +24,7 @@ from uav_agent.core.frames import map_share, merge_heard, read_frame
 from uav_agent.core.io import Frame, Record
 from uav_agent.core.params import AgentParams
 from uav_agent.mesh.hello import Hello
-from uav_agent.mesh.neighbours import NeighbourTable, hello_interval
+from uav_agent.mesh.neighbours import NeighbourParams, NeighbourTable, hello_interval
 from uav_agent.mesh.pheromone_map import PheromoneMapShare, WidePheromoneMapShare
 from uav_agent.mesh.planned_map import PlannedMap
 from uav_agent.mesh.planned_points import PlannedPointsShare
@@ -36,6 +36,16 @@ from uav_agent.radio.ledger import LINK, PacketLedger
 from uav_agent.routing.base import OwnState, RoutingScheme
 from uav_agent.routing.registry import create_routing
 from uav_agent.routing.relay import RelayRouting
+
+
+def _triggered_at(pending: float, now: float, last_at: float, params: NeighbourParams) -> float:
+    """When a message triggered at ``now`` goes out: a pending one stands; with triggering
+    off (``triggered_gap_s`` 0) nothing is scheduled; else now, but no sooner than
+    ``triggered_gap_s`` after the previous one (``last_at``)."""
+    gap = params.triggered_gap_s
+    if gap <= 0 or pending != math.inf:
+        return pending
+    return max(now, last_at + gap)
 
 
 class MeshNode:
@@ -248,12 +258,11 @@ class MeshNode:
         self._triggered_share = math.inf
 
     def _trigger_share(self, now: float) -> None:
-        """Pass news of a plan on before the next periodic share, no sooner than
-        ``triggered_gap_s`` after the previous share; a pending one stands."""
-        gap = self.params.neighbours.triggered_gap_s
-        if gap <= 0 or self._triggered_share != math.inf:
-            return
-        self._triggered_share = max(now, self._last_share_at + gap)
+        """Pass news of a plan on before the next periodic share (rate limited as the
+        triggered Hello is)."""
+        self._triggered_share = _triggered_at(
+            self._triggered_share, now, self._last_share_at, self.params.neighbours
+        )
 
     def _can_trigger_hello(self) -> bool:
         """Whether :meth:`_trigger_hello` would ask for a Hello now: triggered Hellos are on
@@ -261,12 +270,10 @@ class MeshNode:
         return self.params.neighbours.triggered_gap_s > 0 and self._triggered_hello == math.inf
 
     def _trigger_hello(self, now: float) -> None:
-        """Ask for a Hello between periodic ones, no sooner than ``triggered_gap_s`` after
-        the previous Hello (rate limit); a pending one stands."""
-        if not self._can_trigger_hello():
-            return
-        gap = self.params.neighbours.triggered_gap_s
-        self._triggered_hello = max(now, self._last_hello_at + gap)
+        """Ask for a Hello between periodic ones (rate limited: :func:`_triggered_at`)."""
+        self._triggered_hello = _triggered_at(
+            self._triggered_hello, now, self._last_hello_at, self.params.neighbours
+        )
 
     def handle_timer(self, now: float) -> None:
         self._mesh_timers(now)

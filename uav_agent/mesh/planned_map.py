@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from uav_agent.mesh.hello import Hello
 from uav_agent.mesh.planned_points import (
+    AGE_STEP_S,
     MAX_AGE_CODE,
     MAX_ENTRIES,
     PlannedPoint,
@@ -33,7 +34,7 @@ class PlannedMap:
     __slots__ = ("_born", "_cells", "_max_age_s", "_own_id")
 
     def __init__(self, own_id: int, max_age_s: float) -> None:
-        if not 0.0 < max_age_s <= MAX_AGE_CODE * 0.1:
+        if not 0.0 < max_age_s <= MAX_AGE_CODE * AGE_STEP_S:
             raise ValueError(f"PlannedMap: max_age_s {max_age_s} out of (0, 25.5] s")
         self._own_id = own_id
         self._max_age_s = max_age_s

@@ -28,6 +28,7 @@ import math
 import struct
 from dataclasses import dataclass
 
+from uav_agent.mesh.hello import CELL_NONE
 from uav_agent.mesh.packet_types import PacketType, WireFormatError, frame, unframe
 from uav_agent.mobility.grid import Cell
 
@@ -42,7 +43,6 @@ MAX_AGE_CODE = 255
 """The largest age code (25.5 s)."""
 MAX_ENTRIES = 255
 """The most entries one share holds (the count is a u8)."""
-_CELL_NONE = 255
 
 
 def age_code(age_s: float) -> int:
@@ -116,7 +116,7 @@ def _check_entry(node_id: int, cell: Cell, age: int, previous: int) -> None:
             f"{_NAME}.entry.node_id: {node_id} after {previous}, not in increasing order"
         )
     ix, iy = cell
-    if not (0 <= ix < _CELL_NONE and 0 <= iy < _CELL_NONE):
+    if not (0 <= ix < CELL_NONE and 0 <= iy < CELL_NONE):
         raise WireFormatError(f"{_NAME}.entry.cell: {cell} out of range 0..254")
     if not 0 <= age <= MAX_AGE_CODE:
         raise WireFormatError(f"{_NAME}.entry.age: {age} out of range 0..255")

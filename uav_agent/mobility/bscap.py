@@ -277,7 +277,7 @@ def _select_waypoint(
     avoidance: AvoidanceParams,
     mask: BoolGrid | None,
     oracle: OracleView | None,
-    planned: PlannedView | None = None,
+    planned: PlannedView | None,
 ) -> Decision:
     """:func:`select_waypoint` with ``params.avoidance`` passed in (a model keeps it)."""
     if params.oracle_connectivity and oracle is None:
